@@ -1,0 +1,1 @@
+"""pydantic configuration of a scene."""

@@ -1,0 +1,167 @@
+"""Fractional-step incompressible Navier–Stokes on the MAC grid (seed eqs. 64–68).
+
+Each step is three low-storage Runge–Kutta stages (Wray 1990; Spalart, Moser & Rogers 1991,
+gamma = 8/15, 5/12, 3/4, zeta = 0, -17/60, -5/12, alpha = gamma + zeta), each followed by a pressure
+projection (Chorin 1968): predictor without pressure, Poisson equation for the pressure, correction.
+Diffusion is explicit inside the RK stages, or Crank–Nicolson over each stage with a direct
+Helmholtz solve. Driving is a constant pressure gradient or a constant flow rate (the mean
+pressure gradient of the last step drives the predictor; a uniform correction after each
+projection restores the flow rate and updates that gradient).
+Pressure and driving are kinematic (divided by the density) inside the solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ibmflow.fluid import operators as ops
+from ibmflow.fluid.poisson import DIRICHLET_CELL, DIRICHLET_FACE, NEUMANN, PERIODIC, SpectralSolver
+from ibmflow.grid import Grid
+
+RK3_GAMMA = (8.0 / 15.0, 5.0 / 12.0, 3.0 / 4.0)
+RK3_ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
+# Stability bounds of any 3-stage third-order RK: real axis |z| <= 2.5127, imaginary |z| <= sqrt(3).
+RK3_REAL_BOUND = 2.5127453266183286
+RK3_IMAG_BOUND = 3.0**0.5
+
+
+@dataclass(frozen=True)
+class Drive:
+    kind: str = "none"  # none | pressure_gradient | bulk_velocity
+    axis: int = 0
+    value: float = 0.0  # kinematic -dp/dx (m/s^2) or bulk velocity (m/s)
+
+
+def viscous_dt_limit(grid: Grid, nu: float) -> float:
+    """Largest stable explicit dt for diffusion with RK3: nu dt sum(4/h^2) <= 2.5127."""
+    return RK3_REAL_BOUND / (4.0 * nu * sum(1.0 / h**2 for h in grid.spacing))
+
+
+class FluidSolver:
+    def __init__(self, grid: Grid, nu: float, viscous: str = "explicit", drive: Drive = Drive(),
+                 workers: int = 1):
+        if viscous not in ("explicit", "crank_nicolson"):
+            raise ValueError(f"viscous must be 'explicit' or 'crank_nicolson', got {viscous!r}")
+        self.grid = grid
+        self.nu = nu
+        self.viscous = viscous
+        self.drive = drive
+        z = grid.zeros
+        self.u, self.v, self.w = z(), z(), z()
+        self.p = z()
+        self._star = (z(), z(), z())
+        self._hold = (z(), z(), z())
+        self._rhs = np.zeros(grid.cells)
+        kinds = tuple(PERIODIC if per else NEUMANN for per in grid.periodic)
+        self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers)
+        self.helmholtz: list[SpectralSolver] = []
+        if viscous == "crank_nicolson":
+            for c in range(3):
+                kc = tuple(PERIODIC if grid.periodic[a] else
+                           (DIRICHLET_FACE if a == c else DIRICHLET_CELL) for a in range(3))
+                self.helmholtz.append(SpectralSolver(kc, grid.cells, grid.spacing, workers))
+        self.mean_pressure_gradient = drive.value if drive.kind == "pressure_gradient" else 0.0
+        self.stage_hooks: list = []  # callables(solver, stage, alpha_dt), run after each projection
+
+    @property
+    def velocity(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.u, self.v, self.w
+
+    def set_velocity(self, u: np.ndarray, v: np.ndarray, w: np.ndarray) -> None:
+        """Set the interior velocity, fill ghosts (the field is not projected)."""
+        for dst, src in zip(self.velocity, (u, v, w)):
+            dst[...] = src
+        self.grid.fill_velocity(self.velocity)
+
+    def step(self, dt: float) -> None:
+        g = self.grid
+        dxi, dyi, dzi = (1.0 / h for h in g.spacing)
+        us, vs, ws = self._star
+        du, dv, dw = self._hold
+        explicit = self.viscous == "explicit"
+        shift_sum = 0.0
+        for stage in range(3):
+            gam, zet = RK3_GAMMA[stage], RK3_ZETA[stage]
+            adt = (gam + zet) * dt
+            f = [0.0, 0.0, 0.0]
+            if self.drive.kind != "none":
+                # constant flow rate: the last mean pressure gradient drives the predictor, so
+                # the implicit viscous term sees it and the correction below tends to zero
+                f[self.drive.axis] = self.mean_pressure_gradient * adt
+            cn = 0.0 if explicit else 0.5 * adt * self.nu
+            ops.momentum_stage(self.u, self.v, self.w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
+                               self.nu if explicit else 0.0, gam * dt, zet * dt, cn,
+                               f[0], f[1], f[2])
+            g.fill_velocity(self._star)
+            if not explicit:
+                self._helmholtz(cn)
+                g.fill_velocity(self._star)
+            ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs)
+            phi = self.poisson.solve(self._rhs)
+            ops.scatter_interior(phi, self.p)
+            g.fill_scalar(self.p)
+            ops.project(us, vs, ws, self.p, dxi, dyi, dzi, adt, self.u, self.v, self.w)
+            if self.drive.kind == "bulk_velocity":
+                comp = self.velocity[self.drive.axis]
+                shift = self.drive.value - float(np.mean(g.interior(comp)))
+                ops.add_constant_interior(comp, shift)
+                shift_sum += shift
+            g.fill_velocity(self.velocity)
+            for hook in self.stage_hooks:
+                hook(self, stage, adt)
+        if self.drive.kind == "bulk_velocity":
+            self.mean_pressure_gradient += shift_sum / dt
+
+    def _helmholtz(self, cn: float) -> None:
+        """Crank–Nicolson half: solve (1 - cn L) u* = rhs for each component (direct, spectral)."""
+        g = self.grid
+        for c, (field, solver) in enumerate(zip(self._star, self.helmholtz)):
+            sl = tuple(slice(1, g.cells[a]) if solver.kinds[a] == DIRICHLET_FACE
+                       else slice(1, g.cells[a] + 1) for a in range(3))
+            r = field[sl].copy()
+            for a in range(3):
+                if solver.kinds[a] == DIRICHLET_CELL:  # moving-wall ghost 2 u_w - u_1 enters the rhs
+                    h2 = g.spacing[a] ** 2
+                    lo = [slice(None)] * 3
+                    hi = [slice(None)] * 3
+                    lo[a], hi[a] = 0, -1
+                    r[tuple(lo)] += cn * 2.0 * g.wall_velocity[a, 0, c] / h2
+                    r[tuple(hi)] += cn * 2.0 * g.wall_velocity[a, 1, c] / h2
+            field[sl] = solver.solve(r, 1.0, -cn)
+
+    # --- diagnostics -------------------------------------------------------------------------
+    def max_divergence(self) -> float:
+        g = self.grid
+        dxi, dyi, dzi = (1.0 / h for h in g.spacing)
+        out = np.empty(g.cells)
+        ops.divergence(self.u, self.v, self.w, dxi, dyi, dzi, 1.0, out)
+        return float(np.max(np.abs(out)))
+
+    def max_speeds(self) -> tuple[float, float, float]:
+        return tuple(ops.max_abs_interior(c) for c in self.velocity)  # type: ignore[return-value]
+
+    def cfl(self, dt: float) -> float:
+        """Advective CFL number dt * sum(max|u_i| / h_i)."""
+        return dt * sum(s / h for s, h in zip(self.max_speeds(), self.grid.spacing))
+
+    def kinetic_energy(self) -> float:
+        """0.5 * mean(|u|^2) per unit mass, faces averaged to cell centres."""
+        g = self.grid
+        e = 0.0
+        for c, comp in enumerate(self.velocity):
+            lo = [slice(1, -1)] * 3
+            lo[c] = slice(0, -2)
+            e += 0.5 * float(np.mean(0.5 * (g.interior(comp) ** 2 + comp[tuple(lo)] ** 2)))
+        return e
+
+    def cell_centred_velocity(self) -> np.ndarray:
+        """(3, nx, ny, nz) velocity interpolated to cell centres."""
+        g = self.grid
+        out = np.empty((3, *g.cells))
+        for c, comp in enumerate(self.velocity):
+            lo = [slice(1, -1)] * 3
+            lo[c] = slice(0, -2)
+            out[c] = 0.5 * (g.interior(comp) + comp[tuple(lo)])
+        return out

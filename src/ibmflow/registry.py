@@ -1,0 +1,154 @@
+"""Registries of pluggable physics: built-ins registered in code, plugins from entry points.
+
+The pattern follows xarray's backend registry: built-ins come from an in-code table, external
+plugins from ``importlib.metadata.entry_points(group=...)``; a plugin that fails to load, or that
+reuses a built-in name, gives a ``RuntimeWarning`` and is skipped instead of crashing the program.
+
+Every registered object is a class with a ``Params`` attribute: a pydantic model whose ``kind``
+field is ``Literal[name]``. The configuration builds its discriminated unions from these models at
+load time, so plugin parameters are validated and appear in the JSON Schema.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from typing import Any, Callable
+
+__all__ = ["Registry", "Entry", "REGISTRIES", "get_registry", "refresh_all"]
+
+DISABLE_ENV = "IBMFLOW_DISABLE_PLUGIN_AUTOLOAD"
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    obj: Any
+    origin: str  # "built-in" or "plugin <dist> (<module:attr>)"
+
+
+class Registry:
+    """A named table of implementations of one kind of physics."""
+
+    def __init__(self, name: str, group: str | None = None):
+        self.name = name
+        self.group = group
+        self._builtin: dict[str, Entry] = {}
+        self._cache: dict[str, Entry] | None = None
+
+    def register(self, name: str) -> Callable[[Any], Any]:
+        """Class decorator registering a built-in under ``name``."""
+
+        def deco(obj: Any) -> Any:
+            if name in self._builtin:
+                raise ValueError(f"{self.name}: '{name}' is registered twice")
+            _check_contract(self.name, name, obj)
+            obj.kind = name
+            self._builtin[name] = Entry(name, obj, "built-in")
+            self._cache = None
+            return obj
+
+        return deco
+
+    def refresh(self) -> None:
+        self._cache = None
+
+    def entries(self) -> dict[str, Entry]:
+        _ensure_builtins()
+        if self._cache is None:
+            found = dict(self._builtin)
+            if self.group and not os.environ.get(DISABLE_ENV):
+                found.update(self._load_plugins(found))
+            self._cache = found
+        return self._cache
+
+    def _load_plugins(self, existing: dict[str, Entry]) -> dict[str, Entry]:
+        loaded: dict[str, Entry] = {}
+        for ep in entry_points(group=self.group):
+            dist = getattr(ep.dist, "name", "?") if ep.dist is not None else "?"
+            if ep.name in existing or ep.name in loaded:
+                warnings.warn(
+                    f"{self.group}: plugin '{ep.name}' from {dist} ({ep.value}) reuses a registered "
+                    "name; ignored",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                continue
+            try:
+                obj = ep.load()
+                _check_contract(self.name, ep.name, obj)
+            except Exception as exc:  # a broken plugin must not take the program down
+                warnings.warn(
+                    f"{self.group}: plugin '{ep.name}' from {dist} ({ep.value}) failed to load: "
+                    f"{type(exc).__name__}: {exc}",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                continue
+            obj.kind = ep.name
+            loaded[ep.name] = Entry(ep.name, obj, f"plugin {dist} ({ep.value})")
+        return loaded
+
+    def names(self) -> list[str]:
+        return sorted(self.entries())
+
+    def get(self, name: str) -> Any:
+        entries = self.entries()
+        if name not in entries:
+            raise KeyError(
+                f"unknown {self.name} kind '{name}'; registered: {', '.join(self.names()) or 'none'}"
+            )
+        return entries[name].obj
+
+    def params_models(self) -> list[type]:
+        return [self.entries()[n].obj.Params for n in self.names()]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.entries()
+
+    def __len__(self) -> int:
+        return len(self.entries())
+
+
+def _check_contract(registry: str, name: str, obj: Any) -> None:
+    params = getattr(obj, "Params", None)
+    if params is None or not hasattr(params, "model_fields"):
+        raise TypeError(f"{registry} '{name}' must define a pydantic model attribute 'Params'")
+    kind = params.model_fields.get("kind")
+    if kind is None:
+        raise TypeError(f"{registry} '{name}': Params needs a field kind: Literal['{name}']")
+    allowed = getattr(kind.annotation, "__args__", ())
+    if tuple(allowed) != (name,):
+        raise TypeError(
+            f"{registry} '{name}': Params.kind must be Literal['{name}'], found {kind.annotation!r}"
+        )
+
+
+_BUILTINS_LOADED = False
+
+
+def _ensure_builtins() -> None:
+    # Built-ins register themselves on import; import them once, on first use of any registry.
+    global _BUILTINS_LOADED
+    if not _BUILTINS_LOADED:
+        _BUILTINS_LOADED = True
+        import ibmflow.builtins  # noqa: F401
+
+
+REGISTRIES: dict[str, Registry] = {
+    "forcing": Registry("forcing", "ibmflow.forcing"),
+    "interactions": Registry("interactions", "ibmflow.interactions"),
+    "initial": Registry("initial"),
+    "reference": Registry("reference"),
+}
+
+
+def get_registry(name: str) -> Registry:
+    return REGISTRIES[name]
+
+
+def refresh_all() -> None:
+    for reg in REGISTRIES.values():
+        reg.refresh()
