@@ -10,6 +10,7 @@ Laplacian.
 from __future__ import annotations
 
 import numba as nb
+import numpy as np
 from numba import prange
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
@@ -126,22 +127,30 @@ def scatter_interior(src, dst):
                 dst[i + 1, j + 1, k + 1] = src[i, j, k]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**_JIT)
 def max_abs_interior(a):
-    """max |a| over the interior of a ghosted array; NaN propagates (no fastmath)."""
+    """max |a| over the interior of a ghosted array; any NaN makes the result NaN (no fastmath)."""
     nx = a.shape[0] - 2
     ny = a.shape[1] - 2
     nz = a.shape[2] - 2
-    best = 0.0
-    for i in range(1, nx + 1):
+    rows = np.zeros(nx)
+    for i in prange(1, nx + 1):
+        best = 0.0
         for j in range(1, ny + 1):
             for k in range(1, nz + 1):
                 x = abs(a[i, j, k])
-                if x != x:  # NaN: report it, never hide it
-                    return x
-                if x > best:
+                if x > best or x != x:
                     best = x
-    return best
+                    if x != x:
+                        break
+        rows[i - 1] = best
+    out = 0.0
+    for i in range(nx):
+        if rows[i] > out or rows[i] != rows[i]:
+            out = rows[i]
+            if out != out:
+                return out
+    return out
 
 
 @nb.njit(**_JIT)

@@ -1,0 +1,137 @@
+"""The ``ibmflow`` command: validate, schema, plugins, run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_INVALID = 2
+
+
+def _load(args):
+    from ibmflow.config.loader import load_scene
+
+    return load_scene(args.file, args.set or [])
+
+
+def cmd_validate(args) -> int:
+    from ibmflow.config.loader import ConfigError
+
+    try:
+        scene = _load(args)
+    except ConfigError as exc:
+        print(exc.format(), file=sys.stderr)
+        return EXIT_INVALID
+    n = scene.domain.n
+    print(f"{args.file}: valid (scene '{scene.name}', grid {n[0]}x{n[1]}x{n[2]})")
+    return 0
+
+
+def cmd_schema(args) -> int:
+    from ibmflow.config.schema import dumps, scene_schema
+
+    text = dumps(scene_schema())
+    if args.out:
+        from ibmflow.output.atomic import atomic_path
+
+        with atomic_path(args.out) as tmp:
+            tmp.write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_plugins(args) -> int:
+    from ibmflow.registry import REGISTRIES
+
+    for name, reg in REGISTRIES.items():
+        group = f" (entry-point group {reg.group})" if reg.group else ""
+        print(f"{name}{group}:")
+        entries = reg.entries()
+        if not entries:
+            print("  (none)")
+        for kind in sorted(entries):
+            print(f"  {kind:20s} {entries[kind].origin}")
+    return 0
+
+
+def _print_summary(summary: dict, out: Path) -> None:
+    print(f"scene {summary['scene']}: {summary['steps']} steps to t = {summary['time']:.6g} s "
+          f"({summary['stop_reason']}), grid {'x'.join(map(str, summary['cells']))}, "
+          f"{summary['threads']} thread(s)")
+    print(f"  wall time {summary['wall_time_s']:.2f} s, {summary['ns_per_cell_step']:.1f} ns per cell per step")
+    diag = summary["diagnostics"]
+    print(f"  max divergence {diag['max_divergence']:.3e} 1/s, kinetic energy {diag['kinetic_energy']:.6g} m^2/s^2")
+    ref = diag.get("reference")
+    if ref:
+        print(f"  reference {ref['kind']}:")
+        for k, v in ref.items():
+            if k != "kind":
+                print(f"    {k:28s} {v:.6g}" if isinstance(v, float) else f"    {k:28s} {v}")
+    print(f"  summary written to {out / 'summary.json'}")
+
+
+def cmd_run(args) -> int:
+    from ibmflow.config.loader import ConfigError
+    from ibmflow.output.atomic import write_json
+    from ibmflow.simulation import InstabilityError, run_scene
+
+    try:
+        scene = _load(args)
+    except ConfigError as exc:
+        print(exc.format(), file=sys.stderr)
+        return EXIT_INVALID
+    out = Path(args.out or Path("runs") / scene.name)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "scene.json", scene.model_dump(mode="json"))
+    progress = args.progress if args.progress is not None else None
+    try:
+        sim, summary = run_scene(scene, threads=args.threads, progress_every=progress)
+    except InstabilityError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    write_json(out / "summary.json", summary)
+    if not args.quiet:
+        _print_summary(summary, out)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ibmflow", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def scene_args(sp):
+        sp.add_argument("file", help="scene YAML file")
+        sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a value, e.g. --set domain.cells=[64,64,64] (repeatable)")
+
+    sp = sub.add_parser("validate", help="validate a scene; exit 2 listing every error")
+    scene_args(sp)
+    sp.set_defaults(func=cmd_validate)
+
+    sp = sub.add_parser("schema", help="print the JSON Schema of a scene")
+    sp.add_argument("--out", help="write to this file instead of stdout")
+    sp.set_defaults(func=cmd_schema)
+
+    sp = sub.add_parser("plugins", help="list registered forcing schemes, interactions, ...")
+    sp.set_defaults(func=cmd_plugins)
+
+    sp = sub.add_parser("run", help="run a scene and write DIR/summary.json")
+    scene_args(sp)
+    sp.add_argument("--out", help="output folder (default runs/<scene name>)")
+    sp.add_argument("--threads", type=int, help="numba and FFT threads (default: all cores)")
+    sp.add_argument("--progress", type=int, metavar="N", help="progress line every N steps")
+    sp.add_argument("--quiet", action="store_true", help="do not print the summary")
+    sp.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,195 @@
+"""The scene: domain, fluid, driving, time, initial state, reference, output.
+
+Sections that plugins can extend (initial conditions, references, forcing, interactions) are
+discriminated unions on ``kind`` built from the registries when the scene model is built, so a
+plugin's parameters are validated and appear in the JSON Schema.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BeforeValidator, Field, create_model, model_validator
+
+from ibmflow.config.base import Length, Model, PressureGradient, Time, Velocity, Viscosity, Density
+from ibmflow.registry import REGISTRIES
+
+Axis = Literal["x", "y", "z"]
+PositiveLength = Annotated[Length, Field(gt=0)]
+
+
+def _kind_shorthand(v: Any) -> Any:
+    return {"kind": v} if isinstance(v, str) else v
+
+
+class Periodic(Model):
+    """Periodic axis."""
+
+    kind: Literal["periodic"] = "periodic"
+
+
+class WallSide(Model):
+    velocity: tuple[Velocity, Velocity, Velocity] = Field(
+        (0.0, 0.0, 0.0), description="velocity of the wall (its normal component must be 0)")
+
+
+class Walls(Model):
+    """No-slip walls at both ends of the axis, each with a prescribed tangential velocity."""
+
+    kind: Literal["wall"] = "wall"
+    low: WallSide = WallSide()
+    high: WallSide = WallSide()
+
+
+Boundary = Annotated[Union[Periodic, Walls], Field(discriminator="kind"),
+                     BeforeValidator(_kind_shorthand)]
+
+
+class Boundaries(Model):
+    x: Boundary = Periodic()
+    y: Boundary = Periodic()
+    z: Boundary = Periodic()
+
+
+class Domain(Model):
+    """A box [0, Lx] x [0, Ly] x [0, Lz] on a uniform staggered grid."""
+
+    lengths: tuple[PositiveLength, PositiveLength, PositiveLength]
+    cells: tuple[int, int, int] | None = Field(None, description="cells per axis")
+    spacing: PositiveLength | None = Field(None, description="grid spacing, the same on every axis")
+    boundaries: Boundaries = Boundaries()
+
+    @model_validator(mode="after")
+    def _grid(self) -> "Domain":
+        if self.cells is None and self.spacing is None:
+            raise ValueError("give cells (per axis) or spacing")
+        if self.cells is not None:
+            for ax, n in zip("xyz", self.cells):
+                if n < 1:
+                    raise ValueError(f"cells along {ax} is {n}; at least 1 is required")
+            if self.spacing is not None:
+                for ax, n, L in zip("xyz", self.cells, self.lengths):
+                    if abs(n * self.spacing - L) > 1e-9 * L:
+                        raise ValueError(f"lengths and cells do not match spacing along {ax}: "
+                                         f"{n} x {self.spacing:g} != {L:g}")
+        else:
+            for ax, L in zip("xyz", self.lengths):
+                n = L / self.spacing
+                if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
+                    raise ValueError(f"length {L:g} along {ax} is not a whole number of cells "
+                                     f"of spacing {self.spacing:g} ({n:.6g})")
+        for a, ax in enumerate("xyz"):
+            b = getattr(self.boundaries, ax)
+            if isinstance(b, Walls):
+                if self.n[a] < 2:
+                    raise ValueError(f"a wall-bounded axis needs at least 2 cells ({ax} has {self.n[a]})")
+                for side in ("low", "high"):
+                    if getattr(b, side).velocity[a] != 0.0:
+                        raise ValueError(f"boundaries.{ax}.{side}.velocity: the wall-normal "
+                                         f"component must be 0 (walls do not move through the fluid)")
+        return self
+
+    @property
+    def n(self) -> tuple[int, int, int]:
+        if self.cells is not None:
+            return self.cells
+        return tuple(int(round(L / self.spacing)) for L in self.lengths)  # type: ignore[return-value]
+
+    @property
+    def periodic(self) -> tuple[bool, bool, bool]:
+        return tuple(isinstance(getattr(self.boundaries, ax), Periodic) for ax in "xyz")  # type: ignore[return-value]
+
+
+class Fluid(Model):
+    density: Annotated[Density, Field(gt=0)]
+    viscosity: Annotated[Viscosity, Field(gt=0, description="dynamic viscosity")]
+
+    @property
+    def nu(self) -> float:
+        return self.viscosity / self.density
+
+
+class NoDriving(Model):
+    kind: Literal["none"] = "none"
+
+
+class PressureGradientDriving(Model):
+    """Constant mean pressure gradient -dp/dx along a periodic axis (positive drives +axis)."""
+
+    kind: Literal["pressure_gradient"] = "pressure_gradient"
+    axis: Axis = "x"
+    value: PressureGradient
+
+
+class BulkVelocityDriving(Model):
+    """Constant flow rate: the mean velocity along a periodic axis is held at ``value``."""
+
+    kind: Literal["bulk_velocity"] = "bulk_velocity"
+    axis: Axis = "x"
+    value: Velocity
+
+
+Driving = Annotated[Union[NoDriving, PressureGradientDriving, BulkVelocityDriving],
+                    Field(discriminator="kind"), BeforeValidator(_kind_shorthand)]
+
+
+class TimeConfig(Model):
+    end: Annotated[Time, Field(gt=0)] | None = Field(None, description="simulated end time")
+    steps: Annotated[int, Field(ge=1)] | None = Field(None, description="number of steps")
+    dt: Annotated[Time, Field(gt=0)] | Literal["auto"] = "auto"
+    cfl: Annotated[float, Field(gt=0, le=1.0)] = Field(
+        0.5, description="with dt: auto, the fraction of the RK3 stability bound used")
+    dt_max: Annotated[Time, Field(gt=0)] | None = None
+    viscous: Literal["explicit", "crank_nicolson"] = "explicit"
+    steady_tolerance: Annotated[float, Field(gt=0)] | None = Field(
+        None, description="stop when max|du/dt| * T_visc / max|u| falls below this "
+                          "(T_visc = l^2/nu, l the smallest distance between walls, else the smallest box length)")
+
+    @model_validator(mode="after")
+    def _stop(self) -> "TimeConfig":
+        if self.end is None and self.steps is None:
+            raise ValueError("give end (simulated time) or steps")
+        return self
+
+
+class Progress(Model):
+    every: Annotated[int, Field(ge=0)] = Field(0, description="progress line every N steps (0: off)")
+
+
+class Output(Model):
+    progress: Progress = Progress()
+
+
+class BaseScene(Model):
+    name: str = "scene"
+    description: str = ""
+    domain: Domain
+    fluid: Fluid | None = None
+    driving: Driving = NoDriving()
+    time: TimeConfig
+
+
+def _union(registry: str, default: Any = ...) -> Any:
+    models = REGISTRIES[registry].params_models()
+    if not models:
+        return None
+    u = models[0] if len(models) == 1 else Union[tuple(models)]
+    return Annotated[u, Field(discriminator="kind"), BeforeValidator(_kind_shorthand)]
+
+
+@functools.lru_cache(maxsize=None)
+def _scene_model(key: tuple) -> type[BaseScene]:
+    fields: dict[str, Any] = {}
+    initial = _union("initial")
+    fields["initial"] = (initial, {"kind": "rest"})
+    reference = _union("reference")
+    fields["reference"] = (reference | None, None)
+    fields["output"] = (Output, Output())
+    return create_model("Scene", __base__=BaseScene, **fields)
+
+
+def scene_model() -> type[BaseScene]:
+    """The Scene model for the registries as they are now (cached on their contents)."""
+    key = tuple((name, tuple(reg.names())) for name, reg in sorted(REGISTRIES.items()))
+    return _scene_model(key)

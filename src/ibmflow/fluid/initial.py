@@ -1,0 +1,99 @@
+"""Initial velocity fields, registered under ``initial.kind``."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from ibmflow.config.base import Model, Velocity
+from ibmflow.fluid import analytic
+from ibmflow.registry import REGISTRIES
+
+register = REGISTRIES["initial"].register
+PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+
+
+def component_mesh(grid, comp: int):
+    """Broadcastable ghosted coordinates (X, Y, Z) of velocity component ``comp``."""
+    x, y, z = grid.component_coords(comp)
+    return x[:, None, None], y[None, :, None], z[None, None, :]
+
+
+@register("rest")
+class Rest:
+    class Params(Model):
+        kind: Literal["rest"] = "rest"
+
+    @staticmethod
+    def check(params, scene) -> list[tuple[str, str]]:
+        return []
+
+    @staticmethod
+    def velocity(params, grid, nu: float, t: float):
+        return tuple(np.zeros(grid.shape) for _ in range(3))
+
+
+@register("taylor_green")
+class TaylorGreen:
+    """The 2-D Taylor–Green vortex in one coordinate plane, wavenumber 2 pi / L of that plane."""
+
+    class Params(Model):
+        kind: Literal["taylor_green"] = "taylor_green"
+        amplitude: Velocity = 1.0
+        plane: Literal["xy", "xz", "yz"] = "xy"
+
+    @staticmethod
+    def check(params, scene) -> list[tuple[str, str]]:
+        a, b = PLANES[params.plane]
+        errors = []
+        if not (scene.domain.periodic[a] and scene.domain.periodic[b]):
+            errors.append(("initial.plane", f"the {params.plane} plane must be periodic on both axes"))
+        La, Lb = scene.domain.lengths[a], scene.domain.lengths[b]
+        if abs(La - Lb) > 1e-12 * La:
+            errors.append(("domain.lengths", f"the {params.plane} plane must be square for a "
+                                             f"Taylor–Green vortex ({La:g} != {Lb:g})"))
+        return errors
+
+    @staticmethod
+    def velocity(params, grid, nu: float, t: float):
+        a, b = PLANES[params.plane]
+        k = 2 * np.pi / grid.lengths[a]
+        out = [np.zeros(grid.shape) for _ in range(3)]
+        for comp in (a, b):
+            X = component_mesh(grid, comp)
+            ua, ub = analytic.taylor_green_2d(X[a], X[b], t, nu, params.amplitude, k)
+            out[comp][...] = ua if comp == a else ub
+        return tuple(out)
+
+
+@register("abc")
+class ABCFlow:
+    """Arnold–Beltrami–Childress flow in a cubic periodic box (an exact 3-D solution)."""
+
+    class Params(Model):
+        kind: Literal["abc"] = "abc"
+        A: Velocity = 1.0
+        B: Velocity = Field(1.0)
+        C: Velocity = 1.0
+
+    @staticmethod
+    def check(params, scene) -> list[tuple[str, str]]:
+        L = scene.domain.lengths
+        errors = []
+        if not all(scene.domain.periodic):
+            errors.append(("domain.boundaries", "the ABC flow needs a triply periodic box"))
+        if max(L) - min(L) > 1e-12 * max(L):
+            errors.append(("domain.lengths", "the ABC flow needs a cubic box"))
+        return errors
+
+    @staticmethod
+    def velocity(params, grid, nu: float, t: float):
+        k = 2 * np.pi / grid.lengths[0]
+        out = []
+        for comp in range(3):
+            X = component_mesh(grid, comp)
+            u = analytic.abc_flow(*X, t, nu, params.A, params.B, params.C, k)[comp]
+            out.append(np.broadcast_to(u, grid.shape).copy())
+        return tuple(out)

@@ -1,0 +1,1 @@
+"""Output writers: summaries, snapshots, checkpoints, streams."""
