@@ -158,7 +158,7 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
         if t.viscous == "explicit" and t.dt != "auto" and t.dt > limit:
             errors.append(("time.dt", f"dt = {t.dt:.4g} s exceeds the explicit viscous stability "
                                       f"limit {limit:.4g} s of RK3 on this grid "
-                                      f"(nu dt sum(4/h^2) <= 2.513); lower dt or set "
+                                      f"(nu dt |lambda_max| <= 2.513, lambda_max of the discrete Laplacian); lower dt or set "
                                       f"time.viscous: crank_nicolson"))
     for section in ("initial", "reference"):
         params = getattr(scene, section, None)

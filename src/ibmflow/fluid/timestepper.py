@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ibmflow.fluid import operators as ops
-from ibmflow.fluid.poisson import DIRICHLET_CELL, DIRICHLET_FACE, NEUMANN, PERIODIC, SpectralSolver
+from ibmflow.fluid.poisson import (DIRICHLET_CELL, DIRICHLET_FACE, NEUMANN, PERIODIC,
+                                   SpectralSolver, eigenvalues)
 from ibmflow.grid import Grid
 
 RK3_GAMMA = (8.0 / 15.0, 5.0 / 12.0, 3.0 / 4.0)
@@ -34,9 +35,15 @@ class Drive:
     value: float = 0.0  # kinematic -dp/dx (m/s^2) or bulk velocity (m/s)
 
 
+def laplacian_spectral_radius(grid: Grid) -> float:
+    """Largest |eigenvalue| of the discrete Laplacian of a velocity component (<= sum 4/h^2)."""
+    return sum(float(np.max(-eigenvalues(PERIODIC if per else NEUMANN, n, h)))
+               for per, n, h in zip(grid.periodic, grid.cells, grid.spacing))
+
+
 def viscous_dt_limit(grid: Grid, nu: float) -> float:
-    """Largest stable explicit dt for diffusion with RK3: nu dt sum(4/h^2) <= 2.5127."""
-    return RK3_REAL_BOUND / (4.0 * nu * sum(1.0 / h**2 for h in grid.spacing))
+    """Largest stable explicit dt for diffusion with RK3: nu dt |lambda_max| <= 2.5127."""
+    return RK3_REAL_BOUND / (nu * laplacian_spectral_radius(grid))
 
 
 class FluidSolver:

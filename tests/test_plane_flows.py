@@ -1,0 +1,56 @@
+"""Plane Couette and plane Poiseuille flow at steady state."""
+
+import numpy as np
+import pytest
+
+from ibmflow.config.loader import load_scene
+from ibmflow.fluid.analytic import plane_poiseuille
+from ibmflow.simulation import Simulation
+
+
+@pytest.mark.parametrize("viscous", ["explicit", "crank_nicolson"])
+def test_plane_couette_exact(example, viscous):
+    scene = load_scene(example("plane_couette.yaml"), [f"time.viscous={viscous}", "time.end=1.0"])
+    sim = Simulation(scene)
+    summary = sim.run()
+    assert summary["stop_reason"] == "steady"
+    # the linear profile is exact for central differences and the reflected ghost: < 1e-10
+    # relative at steady state (issue 2 acceptance)
+    assert summary["diagnostics"]["reference"]["error"] < 1e-10
+
+
+def poiseuille(n, viscous="explicit"):
+    scene = load_scene({
+        "domain": {"lengths": [1e-6, 1e-6, 8e-6], "cells": [2, 2, n],
+                   "boundaries": {"z": "wall"}},
+        "fluid": {"density": 1000.0, "viscosity": 1e-3},
+        "driving": {"kind": "pressure_gradient", "axis": "x", "value": 1e6},
+        "reference": {"kind": "plane_poiseuille"},
+        "time": {"end": 1.0, "steady_tolerance": 1e-13, "viscous": viscous},
+    })
+    sim = Simulation(scene)
+    summary = sim.run()
+    assert summary["stop_reason"] == "steady"
+    return sim, summary["diagnostics"]["reference"]["error"]
+
+
+@pytest.mark.parametrize("viscous", ["explicit", "crank_nicolson"])
+def test_plane_poiseuille_steady_state(viscous):
+    """The discrete steady state is the parabola shifted by G h^2 / (8 mu).
+
+    The second-order wall closure u_ghost = -u_1 is exact for linear profiles only; for the
+    parabola u = G z (H - z) / (2 mu) the discrete steady solution is that parabola plus the
+    constant G h^2 / (8 mu) (insert it into the difference equation and the ghost rule). The
+    solver must reach that state to round-off, and the error against the exact parabola must
+    fall as h^2.
+    """
+    sim, _ = poiseuille(16, viscous)
+    g = sim.grid
+    z = g.centres(2)[1:-1]
+    G, mu, h = 1e6, 1e-3, g.spacing[2]
+    expected = plane_poiseuille(z, g.lengths[2], -G, mu) + G * h**2 / (8 * mu)
+    u = g.interior(sim.fluid.u)[0, 0, :]
+    assert np.max(np.abs(u - expected)) / np.max(expected) < 1e-10  # steady state to round-off
+    errors = [poiseuille(n, viscous)[1] for n in (8, 16, 32)]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > 1.99), errors  # exactly second order: the offset is (h/H)^2 u_max
