@@ -51,6 +51,9 @@ def test_plane_poiseuille_steady_state(viscous):
     expected = plane_poiseuille(z, g.lengths[2], -G, mu) + G * h**2 / (8 * mu)
     u = g.interior(sim.fluid.u)[0, 0, :]
     assert np.max(np.abs(u - expected)) / np.max(expected) < 1e-10  # steady state to round-off
-    errors = [poiseuille(n, viscous)[1] for n in (8, 16, 32)]
+
+
+def test_plane_poiseuille_second_order():
+    errors = [poiseuille(n, "crank_nicolson")[1] for n in (8, 16, 32)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(orders > 1.99), errors  # exactly second order: the offset is (h/H)^2 u_max

@@ -2,3 +2,4 @@
 
 from ibmflow.diagnostics import references  # noqa: F401
 from ibmflow.fluid import initial  # noqa: F401
+from ibmflow import interactions  # noqa: F401

@@ -8,6 +8,7 @@ fields stay in pydantic's lax mode on purpose: PyYAML (YAML 1.1) reads ``1e-6`` 
 from __future__ import annotations
 
 import math
+from decimal import Decimal
 import re
 from typing import Annotated, Any
 
@@ -71,7 +72,7 @@ def _unit_factor(unit: str, dimension: str) -> float | None:
             return factor
         for pre, pfac in _PREFIX.items():
             if pre and unit == pre + sym:
-                return pfac * factor
+                return float(Decimal(repr(pfac)) * Decimal(repr(factor)))
     return None
 
 
@@ -82,16 +83,17 @@ def parse_quantity(value: Any, dimension: str) -> Any:
     m = _QUANTITY.match(value)
     if not m:
         raise ValueError(f"expected a number or 'number unit' for a {dimension}, got {value!r}")
-    number, unit = float(m.group(1)), m.group(2)
+    number, unit = m.group(1), m.group(2)
     if unit == "":
-        return number  # a bare number is SI
+        return float(number)  # a bare number is SI
     factor = _unit_factor(unit, dimension)
     if factor is None:
         allowed = ", ".join(repr(s) for s in UNITS[dimension] if s) or "no unit"
         raise ValueError(
             f"unit {unit!r} is not a {dimension}; allowed: {allowed} (SI prefixes k, c, m, u, n, p, f, z)"
         )
-    return number * factor
+    # decimal arithmetic, so "10 um" is exactly the double nearest 1e-5
+    return float(Decimal(number) * Decimal(repr(factor)))
 
 
 def _finite(v: float) -> float:

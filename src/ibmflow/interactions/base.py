@@ -1,0 +1,66 @@
+"""The contract every interaction model (built-in or plugin) fulfils.
+
+A model is a class registered in ``REGISTRIES["interactions"]`` with
+
+- ``Params``: a pydantic model whose ``kind`` is ``Literal[name]``;
+- ``pair``: a numba ``@njit`` function with the fixed signature
+
+  ``pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c) -> (fx, fy, fz)``
+
+  p        float64[:] from ``pack(params)``
+  h        surface gap (m), negative when the surfaces overlap
+  n        unit normal pointing from the partner (sphere 2 or the wall) to sphere 1
+  v        velocity of sphere 1's surface point relative to the partner's at the contact,
+           v1 - v2 - (r1 w1 + r2 w2) x n (the tangential part is the sliding velocity)
+  reff     R1 R2 / (R1 + R2); for a wall, R1
+  meff     m1 m2 / (m1 + m2) (fixed partners count as infinite mass); for a wall, m1
+  dt       the DEM step
+  hist, k, c   this contact's history is ``hist[k, c:c + history_size]`` (read and write)
+
+  it returns the force on sphere 1; the partner gets the opposite force and the loop adds the
+  torques -r_i n x F (the contact point lies at -r1 n from sphere 1, seed eq. 87). Sphere-wall
+  forms follow from the same function with R2, m2 -> infinity (Derjaguin), so one function
+  serves both;
+- ``pack(params) -> float64 array``; ``reach(params, rmax)``: the largest surface gap with a
+  non-zero force (neighbour-search range); ``max_dt(params, meff, reff, steps_per_contact)``: the
+  largest stable DEM step this model allows; ``history_size``: floats of history per contact.
+
+The DEM loop is generated per combination of models and compiled with the pair functions inlined
+(``ibmflow.dem.codegen``), so a plugin runs in the same compiled loop as the built-ins.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = ["Interaction"]
+
+
+class Interaction:
+    """Base class with the defaults: no history, no range beyond contact, no step limit."""
+
+    Params: ClassVar[type]
+    pair: ClassVar[Any]
+    history_size: ClassVar[int] = 0
+
+    @staticmethod
+    def pack(params: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    @staticmethod
+    def reach(params: Any, rmax: float) -> float:
+        return 0.0
+
+    @staticmethod
+    def max_dt(params: Any, meff: float, reff: float, steps_per_contact: int) -> float:
+        return math.inf
+
+
+def stiffness_dt(stiffness: float, meff: float, steps_per_contact: int) -> float:
+    """A step resolving the oscillation period pi sqrt(m*/k) of a stiffness with the given steps."""
+    if stiffness <= 0.0:
+        return math.inf
+    return math.pi * math.sqrt(meff / stiffness) / steps_per_contact

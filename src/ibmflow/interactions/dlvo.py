@@ -1,0 +1,148 @@
+"""DLVO: van der Waals attraction plus electric double-layer repulsion (Israelachvili, seed ch. 1).
+
+Debye length 1/kappa with kappa^2 = sum_i rho_i e^2 z_i^2 / (eps0 eps k T) (seed eq. (27)), i.e.
+kappa^2 = 2000 N_A e^2 I / (eps0 eps k T) for ionic strength I in mol/L; interaction constant
+Z = 64 pi eps0 eps (kT/e)^2 tanh^2(z e psi0 / 4kT) (eq. (33)). With R = R1 R2/(R1 + R2)
+(sphere-wall: R = R1), energy W = -A R/(6h) + R Z exp(-kappa h), force
+F = -dW/dh = -A R/(6 h^2) + kappa R Z exp(-kappa h) (fig. 1-18, 1-21); h -> max(h, h0), zero
+beyond the outer range.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field, model_validator
+from scipy.optimize import brentq
+
+from ibmflow.config.base import Energy, Length, Model
+from ibmflow.interactions.base import Interaction, stiffness_dt
+from ibmflow.interactions.van_der_waals import check_ranges
+from ibmflow.registry import REGISTRIES
+
+EPS0 = 8.8541878128e-12  # F/m
+KB = 1.380649e-23  # J/K
+E_CHARGE = 1.602176634e-19  # C
+N_A = 6.02214076e23  # 1/mol
+
+
+def debye_length(ionic_strength: float, temperature: float = 298.15,
+                 relative_permittivity: float = 78.4) -> float:
+    """1/kappa (m) for an ionic strength in mol/L, seed eq. (27)."""
+    kappa2 = 2000.0 * N_A * E_CHARGE**2 * ionic_strength / (EPS0 * relative_permittivity * KB * temperature)
+    return 1.0 / math.sqrt(kappa2)
+
+
+def interaction_constant(surface_potential: float, valence: int = 1, temperature: float = 298.15,
+                         relative_permittivity: float = 78.4) -> float:
+    """Z (J/m) = 64 pi eps0 eps (kT/e)^2 tanh^2(z e psi0 / 4kT), seed eq. (33)."""
+    kt_e = KB * temperature / E_CHARGE
+    g = math.tanh(valence * surface_potential / (4.0 * kt_e))
+    return 64.0 * math.pi * EPS0 * relative_permittivity * kt_e**2 * g * g
+
+
+@njit(cache=True)
+def dlvo_force(hamaker, cutoff, outer, kappa, z, reff, h):
+    """Signed normal force (> 0 repulsive), zero for h > outer; h -> max(h, h0)."""
+    if h > outer:
+        return 0.0
+    he = max(h, cutoff)
+    return -hamaker * reff / (6.0 * he * he) + kappa * reff * z * math.exp(-kappa * he)
+
+
+@njit(cache=True)
+def dlvo_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
+    f = dlvo_force(p[0], p[1], p[2], p[3], p[4], reff, h)
+    return f * nx, f * ny, f * nz
+
+
+def dlvo_energy(params, reff: float, h):
+    """W(h) = -A R/(6h) + R Z exp(-kappa h) (J), the analytic energy without cutoffs."""
+    kappa, z = 1.0 / params.debye(), params.z()
+    return -params.hamaker * reff / (6.0 * h) + reff * z * np.exp(-kappa * h)
+
+
+def dlvo_barrier(params, r1: float, r2: float | None = None) -> dict[str, float]:
+    """Energy barrier (maximum of W) and secondary minimum of the DLVO energy.
+
+    F = 0 where 2 ln h - kappa h + ln(6 kappa Z / A) = 0, a concave function of h with its top at
+    h = 2/kappa: the root below is the barrier, the root above the secondary minimum. Returns
+    ``height`` (J) and ``position`` (m) of the barrier, ``secondary_minimum`` and its
+    ``secondary_position``; ``nan`` where the energy has no barrier.
+    """
+    reff = r1 if r2 is None else r1 * r2 / (r1 + r2)
+    kappa, z, a = 1.0 / params.debye(), params.z(), params.hamaker
+
+    def g(h):
+        return 2.0 * math.log(h) - kappa * h + math.log(6.0 * kappa * z / a)
+
+    top = 2.0 / kappa
+    nan = float("nan")
+    if z <= 0.0 or g(top) <= 0.0:
+        return {"height": nan, "position": nan, "secondary_minimum": nan, "secondary_position": nan}
+    lo = top
+    while g(lo) > 0.0:
+        lo *= 0.5
+    hi = top
+    while g(hi) > 0.0:
+        hi *= 2.0
+    hb = brentq(g, lo, top, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=500)
+    hs = brentq(g, top, hi, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=500)
+    return {"height": float(dlvo_energy(params, reff, hb)), "position": hb,
+            "secondary_minimum": float(dlvo_energy(params, reff, hs)), "secondary_position": hs}
+
+
+@REGISTRIES["interactions"].register("dlvo")
+class DLVO(Interaction):
+    """van der Waals plus double-layer repulsion, sphere-sphere and sphere-wall (seed ch. 1)."""
+
+    class Params(Model):
+        kind: Literal["dlvo"] = "dlvo"
+        hamaker: Annotated[Energy, Field(gt=0, description="Hamaker constant A")]
+        cutoff: Annotated[Length, Field(gt=0, description="h0: gaps below it count as h0")]
+        outer_range: Annotated[Length, Field(gt=0)] | None = Field(
+            None, description="gap beyond which the force is zero; default: the largest radius")
+        surface_potential: float = Field(..., description="psi0 in V, eq. (33)")
+        debye_length: Annotated[Length, Field(gt=0)] | None = Field(
+            None, description="1/kappa; or give ionic_strength")
+        ionic_strength: Annotated[float, Field(gt=0)] | None = Field(
+            None, description="I in mol/L, gives 1/kappa by eq. (27)")
+        valence: Annotated[int, Field(ge=1)] = 1
+        temperature: Annotated[float, Field(gt=0, description="K")] = 298.15
+        relative_permittivity: Annotated[float, Field(gt=0)] = 78.4
+
+        @model_validator(mode="after")
+        def _check(self):
+            if (self.debye_length is None) == (self.ionic_strength is None):
+                raise ValueError("give exactly one of debye_length and ionic_strength")
+            return check_ranges(self, "cutoff", "outer_range")
+
+        def debye(self) -> float:
+            if self.debye_length is not None:
+                return self.debye_length
+            return debye_length(self.ionic_strength, self.temperature, self.relative_permittivity)
+
+        def z(self) -> float:
+            return interaction_constant(self.surface_potential, self.valence, self.temperature,
+                                        self.relative_permittivity)
+
+    pair = dlvo_pair
+
+    @staticmethod
+    def pack(params) -> np.ndarray:
+        outer = math.inf if params.outer_range is None else params.outer_range
+        return np.array([params.hamaker, params.cutoff, outer, 1.0 / params.debye(), params.z()],
+                        dtype=np.float64)
+
+    @staticmethod
+    def reach(params, rmax):
+        return rmax if params.outer_range is None else params.outer_range
+
+    @staticmethod
+    def max_dt(params, meff, reff, steps_per_contact):
+        kappa = 1.0 / params.debye()
+        k = params.hamaker * reff / (3.0 * params.cutoff**3) + kappa**2 * reff * params.z()
+        return stiffness_dt(k, meff, steps_per_contact)

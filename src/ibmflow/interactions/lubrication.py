@@ -1,0 +1,66 @@
+"""Normal squeeze-film lubrication for gaps the grid cannot resolve.
+
+F = -6 pi mu R^2 v_n (1/h - 1/h_out) for h_in <= h <= h_out, h -> h_in below h_in (contact
+included), zero beyond h_out; R = R1 R2 / (R1 + R2), sphere-wall R = R1 (Brenner 1961 leading
+term; the 1/h_out shift removes the part the resolved flow already carries, as in Kempe &
+Froehlich 2012 and Breugem 2012). v_n = (v1 - v2) . n, negative on approach.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field, model_validator
+
+from ibmflow.config.base import Length, Model, Viscosity
+from ibmflow.interactions.base import Interaction
+from ibmflow.interactions.van_der_waals import check_ranges
+from ibmflow.registry import REGISTRIES
+
+
+@njit(cache=True)
+def lubrication_force(viscosity, inner, outer, reff, h, vn):
+    if h > outer:
+        return 0.0
+    he = max(h, inner)
+    return -6.0 * math.pi * viscosity * reff * reff * vn * (1.0 / he - 1.0 / outer)
+
+
+@njit(cache=True)
+def lubrication_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
+    f = lubrication_force(p[0], p[1], p[2], reff, h, vx * nx + vy * ny + vz * nz)
+    return f * nx, f * ny, f * nz
+
+
+@REGISTRIES["interactions"].register("lubrication")
+class Lubrication(Interaction):
+    """Squeeze-film correction -6 pi mu R^2 v_n (1/h - 1/h_out), h_in <= h <= h_out."""
+
+    class Params(Model):
+        kind: Literal["lubrication"] = "lubrication"
+        viscosity: Annotated[Viscosity, Field(gt=0, description="fluid dynamic viscosity mu")]
+        inner_cutoff: Annotated[Length, Field(gt=0, description="h_in: smaller gaps count as h_in")]
+        outer_range: Annotated[Length, Field(gt=0, description="h_out, about one to two cells")]
+
+        @model_validator(mode="after")
+        def _ranges(self):
+            return check_ranges(self, "inner_cutoff", "outer_range")
+
+    pair = lubrication_pair
+
+    @staticmethod
+    def pack(params) -> np.ndarray:
+        return np.array([params.viscosity, params.inner_cutoff, params.outer_range], dtype=np.float64)
+
+    @staticmethod
+    def reach(params, rmax):
+        return params.outer_range
+
+    @staticmethod
+    def max_dt(params, meff, reff, steps_per_contact):
+        # explicit damping is stable for dt < 2 m*/c; keep dt <= m*/c
+        c = 6.0 * math.pi * params.viscosity * reff**2 * (1.0 / params.inner_cutoff - 1.0 / params.outer_range)
+        return meff / c

@@ -1,0 +1,126 @@
+"""Linear spring-dashpot contact with tangential history and Coulomb slip (Cundall & Strack 1979).
+
+Normal, seed eqs. (75)-(80): F_n = -k_n delta_n - eta_n v_n with
+eta_n = -2 ln e sqrt(m* k_n / (pi^2 + ln^2 e)). Tangential, eqs. (81)-(86): the displacement
+delta_t accumulates v_t dt over the contact (83); F_t = -k_t delta_t - eta_t v_t while
+|F_t| <= mu |F_n|, otherwise slip F_t = -mu |F_n| t with t along v_t (84) and delta_t held (86).
+The torque r_c x F_t (87) is added by the DEM loop. eta_t uses (79) with k_t.
+
+Two details of the discrete form, both second-order corrections that vanish as dt -> 0:
+the dashpot is weighted by the fraction of the kick window [t - dt/2, t + dt/2] spent in contact
+(overlap taken linear in time), which removes the O(dt) error of a force that jumps at contact
+onset and end; and delta_t is turned into the current tangent plane, keeping its length, when the
+normal rotates. The tangential velocity is v1 - v2 - (r1 w1 + r2 w2) x n (eq. 85 with the sign
+that makes it the sliding velocity of the contact point for n pointing from 2 to 1).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from ibmflow.config.base import Model, Stiffness
+from ibmflow.interactions.base import Interaction, stiffness_dt
+from ibmflow.registry import REGISTRIES
+
+
+def damping_factor(restitution: float) -> float:
+    """c in eta = c sqrt(m* k): c = -2 ln e / sqrt(pi^2 + ln^2 e), seed eq. (79)."""
+    le = math.log(restitution)
+    return -2.0 * le / math.sqrt(math.pi**2 + le * le)
+
+
+@njit(cache=True)
+def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
+    kn = p[0]
+    kt = p[1]
+    cd = p[2]
+    mu = p[3]
+    vn = vx * nx + vy * ny + vz * nz
+    d = -h  # overlap
+    a = 0.5 * abs(vn) * dt
+    if d <= 0.0:
+        hist[k, c] = 0.0
+        hist[k, c + 1] = 0.0
+        hist[k, c + 2] = 0.0
+        if d <= -a:
+            return 0.0, 0.0, 0.0
+    # in-contact fraction of the kick window
+    phi = 1.0 if d >= a else (d + a) / (2.0 * a)
+    fn = kn * max(d, 0.0) - cd * math.sqrt(meff * kn) * vn * phi  # (75), (79); > 0 repulsive
+    if d <= 0.0:
+        return fn * nx, fn * ny, fn * nz
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    sx = hist[k, c]
+    sy = hist[k, c + 1]
+    sz = hist[k, c + 2]
+    s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
+    if s0 > 0.0:  # turn delta_t into the current tangent plane, keeping its length
+        sn = sx * nx + sy * ny + sz * nz
+        sx -= sn * nx
+        sy -= sn * ny
+        sz -= sn * nz
+        s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if s1 > 0.0:
+            sx *= s0 / s1
+            sy *= s0 / s1
+            sz *= s0 / s1
+    ux = sx + vtx * dt  # (83)
+    uy = sy + vty * dt
+    uz = sz + vtz * dt
+    et = cd * math.sqrt(meff * kt) * phi
+    ftx = -kt * ux - et * vtx  # (81), no slip
+    fty = -kt * uy - et * vty
+    ftz = -kt * uz - et * vtz
+    ft = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+    fmax = mu * abs(fn)
+    if ft > fmax:  # slip: -mu |F_n| t (81), (84); delta_t held (86)
+        vt = math.sqrt(vtx * vtx + vty * vty + vtz * vtz)
+        if vt > 0.0:
+            tx, ty, tz = vtx / vt, vty / vt, vtz / vt
+        elif s0 > 0.0:
+            sm = math.sqrt(sx * sx + sy * sy + sz * sz)
+            tx, ty, tz = sx / sm, sy / sm, sz / sm
+        else:
+            tx, ty, tz = 0.0, 0.0, 0.0
+        ftx = -fmax * tx
+        fty = -fmax * ty
+        ftz = -fmax * tz
+        ux, uy, uz = sx, sy, sz
+    hist[k, c] = ux
+    hist[k, c + 1] = uy
+    hist[k, c + 2] = uz
+    return fn * nx + ftx, fn * ny + fty, fn * nz + ftz
+
+
+@REGISTRIES["interactions"].register("spring_dashpot")
+class SpringDashpot(Interaction):
+    """Linear spring-dashpot contact, seed eqs. (74)-(87)."""
+
+    class Params(Model):
+        kind: Literal["spring_dashpot"] = "spring_dashpot"
+        normal_stiffness: Annotated[Stiffness, Field(gt=0, description="k_n, seed eq. (75)")]
+        tangential_stiffness: Annotated[Stiffness, Field(ge=0)] | None = Field(
+            None, description="k_t, seed eq. (81); default k_n")
+        restitution: Annotated[float, Field(gt=0, le=1, description="e in (0, 1], eq. (79)")]
+        friction: Annotated[float, Field(ge=0, description="Coulomb coefficient mu, eq. (81)")] = 0.0
+
+    pair = spring_dashpot_pair
+    history_size = 3
+
+    @staticmethod
+    def pack(params: "SpringDashpot.Params") -> np.ndarray:
+        kt = params.normal_stiffness if params.tangential_stiffness is None else params.tangential_stiffness
+        return np.array([params.normal_stiffness, kt, damping_factor(params.restitution),
+                         params.friction], dtype=np.float64)
+
+    @staticmethod
+    def max_dt(params, meff, reff, steps_per_contact):
+        kt = params.tangential_stiffness or 0.0
+        return stiffness_dt(max(params.normal_stiffness, kt), meff, steps_per_contact)
