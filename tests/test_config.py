@@ -83,7 +83,7 @@ def test_bad_values_name_their_field(path, value, where):
 
 def test_error_messages_are_clear():
     (loc, msg), = errors_of(with_("domain.cells", [8, 0, 8]))
-    assert "cells along y is 0" in msg
+    assert loc == "domain.cells.1" and "greater than or equal to 1" in msg
     (loc, msg), = errors_of(with_("fluid.colour", "blue"))
     assert loc == "fluid.colour" and "unknown key" in msg
     (loc, msg), = errors_of(with_("driving.axis", "z"))
@@ -105,7 +105,8 @@ def test_lengths_must_match_cells_and_spacing():
 # --- hypothesis: malformed scenes always end in a ConfigError naming the field -----------------
 LEAVES = ["domain.lengths.0", "domain.cells.1", "fluid.density", "fluid.viscosity", "driving.value",
           "time.steps", "time.dt", "domain.boundaries.z"]
-JUNK = st.one_of(st.text(max_size=8), st.lists(st.integers(), max_size=3),
+NON_NUMBER = st.one_of(st.text("abc ", max_size=8), st.lists(st.integers(), max_size=3), st.none())
+JUNK = st.one_of(st.text(st.characters(blacklist_categories=("Nd",)), max_size=8), st.lists(st.integers(), max_size=3),
                  st.dictionaries(st.text(max_size=4), st.integers(), max_size=2), st.none(),
                  st.floats(allow_nan=True, allow_infinity=True).filter(lambda x: x != x or x <= 0))
 
@@ -117,7 +118,7 @@ def malformed(draw):
     data = copy.deepcopy(BASE)
     if kind == "junk":
         path = draw(st.sampled_from(LEAVES))
-        value = draw(JUNK)
+        value = draw(JUNK if path != "driving.value" else NON_NUMBER)
         # a value that happens to be valid is not malformed
         if path == "time.dt" and value == "auto":
             value = "often"
@@ -133,7 +134,7 @@ def malformed(draw):
     if kind == "zero_cells":
         axis = draw(st.integers(0, 2))
         data["domain"]["cells"][axis] = draw(st.integers(-5, 0))
-        return data, "domain"
+        return data, f"domain.cells.{axis}"
     if kind == "bad_viscosity":
         data["fluid"]["viscosity"] = draw(st.floats(-1e3, 0.0))
         return data, "fluid.viscosity"

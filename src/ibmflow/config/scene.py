@@ -17,6 +17,7 @@ from ibmflow.registry import REGISTRIES
 
 Axis = Literal["x", "y", "z"]
 PositiveLength = Annotated[Length, Field(gt=0)]
+CellCount = Annotated[int, Field(ge=1)]
 
 
 def _kind_shorthand(v: Any) -> Any:
@@ -56,7 +57,7 @@ class Domain(Model):
     """A box [0, Lx] x [0, Ly] x [0, Lz] on a uniform staggered grid."""
 
     lengths: tuple[PositiveLength, PositiveLength, PositiveLength]
-    cells: tuple[int, int, int] | None = Field(None, description="cells per axis")
+    cells: tuple[CellCount, CellCount, CellCount] | None = Field(None, description="cells per axis")
     spacing: PositiveLength | None = Field(None, description="grid spacing, the same on every axis")
     boundaries: Boundaries = Boundaries()
 
@@ -65,9 +66,6 @@ class Domain(Model):
         if self.cells is None and self.spacing is None:
             raise ValueError("give cells (per axis) or spacing")
         if self.cells is not None:
-            for ax, n in zip("xyz", self.cells):
-                if n < 1:
-                    raise ValueError(f"cells along {ax} is {n}; at least 1 is required")
             if self.spacing is not None:
                 for ax, n, L in zip("xyz", self.cells, self.lengths):
                     if abs(n * self.spacing - L) > 1e-9 * L:
