@@ -1,0 +1,201 @@
+"""DEM sub-stepping of a ParticleState under the registered interaction models.
+
+``advance(dt_outer)`` takes as many equal sub-steps as the stiffest model needs: a contact of
+duration t_c = pi sqrt(m*/k_n) gets ``steps_per_contact`` of them (issue 4), so the fluid step
+never shrinks for a stiff contact. The sub-steps are velocity Verlet (kick-drift-kick) with the
+forces evaluated at velocities predicted to the end of the step (see ``loop.py``), the
+hydrodynamic force and torque held constant over them.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from ibmflow.dem.codegen import dem_module
+from ibmflow.particles.state import FIXED, ParticleState
+from ibmflow.registry import REGISTRIES
+
+__all__ = ["DemSolver"]
+
+
+class DemSolver:
+    """Owns the particles, the interaction models, the box and the contact history.
+
+    Parameters: ``state`` (ParticleState, updated in place), ``interactions`` (list of the
+    models' Params), ``lengths`` (box, m), ``periodic`` (three flags; the other axes end in
+    walls at 0 and L), ``gravity`` (m/s^2), ``steps_per_contact`` (sub-steps per contact
+    duration), ``fluid_density`` (adds buoyancy -rho_f V g), ``wall_velocity`` ((3, 2, 3):
+    axis, low/high, velocity), ``skin`` (Verlet-list skin, default a tenth of the smallest
+    radius).
+    """
+
+    def __init__(self, state: ParticleState, interactions: Sequence[Any], lengths, periodic,
+                 gravity=(0.0, 0.0, 0.0), steps_per_contact: int = 32,
+                 fluid_density: float | None = None, wall_velocity=None,
+                 skin: float | None = None):
+        if steps_per_contact < 1:
+            raise ValueError(f"steps_per_contact must be >= 1, got {steps_per_contact}")
+        self.state = state
+        self.params = list(interactions)
+        reg = REGISTRIES["interactions"]
+        self.models = [reg.get(p.kind) for p in self.params]
+        self.lengths = np.asarray(lengths, dtype=np.float64).reshape(3)
+        self.periodic = np.asarray(periodic, dtype=np.bool_).reshape(3)
+        self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3)
+        self.steps_per_contact = int(steps_per_contact)
+        self.fluid_density = fluid_density
+        self.walls = np.array([2 * a + s for a in range(3) if not self.periodic[a] for s in (0, 1)],
+                              dtype=np.int64)
+        wv = np.zeros((3, 2, 3)) if wall_velocity is None else np.asarray(wall_velocity, float)
+        self.wall_velocity = np.ascontiguousarray(wv.reshape(6, 3))
+        self._mod = dem_module(self.models)
+        self._P = tuple(np.ascontiguousarray(m.pack(p), dtype=np.float64)
+                        for m, p in zip(self.models, self.params)) or (np.zeros(1),)
+        n = len(state)
+        rmax = float(state.radius.max()) if n else 0.0
+        rmin = float(state.radius.min()) if n else 0.0
+        self.cut = max([m.reach(p, rmax) for m, p in zip(self.models, self.params)] + [0.0])
+        self.skin = 0.1 * rmin if skin is None else float(skin)
+        self.history_size = int(self._mod.HISTORY_SIZE)
+        mass = state.mass
+        self._invm = np.where(state.constraint == FIXED, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))
+        self._invi = np.where(state.constraint == FIXED, 0.0, 1.0 / np.where(mass > 0, state.inertia, 1.0))
+        self._fc = np.zeros((n, 3))
+        self._tc = np.zeros((n, 3))
+        self._vp = np.zeros((n, 3))
+        self._wp = np.zeros((n, 3))
+        self.pairs = np.zeros((0, 2), np.int64)
+        self.hist = np.zeros((0, self.history_size))
+        self.wall_hist = np.zeros((6 * n, self.history_size))
+        self.ref_pos = state.position.copy()
+        self.time = 0.0
+        self.substeps = 0  # sub-steps taken by the last advance
+        self._dt_max = self._max_dt()
+        self._hold_constraints()
+        if self.models and n:
+            self._rebuild()
+            # forces of the initial state, history left untouched
+            self._evaluate(self.hist.copy(), self.wall_hist.copy(), min(self._dt_max, 1.0))
+
+    # ---- sub-step size ----------------------------------------------------------------------
+    def _extremes(self) -> tuple[float, float]:
+        s = self.state
+        free = s.constraint != FIXED
+        if not np.any(free):
+            return math.inf, 0.0
+        m = s.mass[free]
+        return float(m.min()) / 2.0 if len(s) > 1 else float(m.min()), float(s.radius.max())
+
+    def _max_dt(self) -> float:
+        meff, reff = self._extremes()
+        dts = [m.max_dt(p, meff, reff, self.steps_per_contact)
+               for m, p in zip(self.models, self.params)]
+        # sphere-wall pairs have m* = m and R = r, softer in time; also check them
+        if len(self.walls):
+            mw = 2.0 * meff if len(self.state) > 1 else meff
+            dts += [m.max_dt(p, mw, reff, self.steps_per_contact)
+                    for m, p in zip(self.models, self.params)]
+        return min(dts + [math.inf])
+
+    def contact_time(self) -> float:
+        """t_c = pi sqrt(m*/k_n) of the stiffest model for the lightest pair (inf: no contacts)."""
+        return self._dt_max * self.steps_per_contact
+
+    def substeps_for(self, dt_outer: float) -> int:
+        return max(1, math.ceil(dt_outer / self._dt_max - 1e-9)) if math.isfinite(self._dt_max) else 1
+
+    # ---- stepping ---------------------------------------------------------------------------
+    def _external(self, hydro_force, hydro_torque) -> tuple[np.ndarray, np.ndarray]:
+        s = self.state
+        buoyant = s.mass - (0.0 if self.fluid_density is None else self.fluid_density * s.volume)
+        fext = buoyant[:, None] * self.gravity[None, :]
+        if hydro_force is not None:
+            fext = fext + np.asarray(hydro_force, dtype=np.float64).reshape(len(s), 3)
+        text = np.zeros((len(s), 3)) if hydro_torque is None else \
+            np.array(hydro_torque, dtype=np.float64).reshape(len(s), 3)
+        return np.ascontiguousarray(fext), np.ascontiguousarray(text)
+
+    def advance(self, dt_outer: float, hydro_force=None, hydro_torque=None) -> None:
+        """Advance by dt_outer in equal sub-steps, hydrodynamic force and torque held constant."""
+        s = self.state
+        nsub = self.substeps_for(dt_outer)
+        self.substeps = nsub
+        if len(s) == 0:
+            self.time += dt_outer
+            return
+        fext, text = self._external(hydro_force, hydro_torque)
+        self.pairs, self.hist = self._mod.advance(
+            nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, s.radius,
+            self._invm, self._invi, s.constraint, s.flow_axis, fext, text, self._P, self.lengths,
+            self.periodic, self.walls, self.wall_velocity, self.pairs, self.hist, self.wall_hist,
+            self.ref_pos, self.skin, self.cut, self._fc, self._tc, self._vp, self._wp)
+        s.force[:] = self._fc + fext
+        s.torque[:] = self._tc + text
+        self.time += dt_outer
+
+    def _rebuild(self) -> None:
+        from ibmflow.dem.history import remap_history
+        from ibmflow.particles.neighbours import candidate_pairs
+        s = self.state
+        new = candidate_pairs(s.position, s.radius, self.lengths, self.periodic, self.cut + self.skin)
+        self.hist = remap_history(self.pairs, self.hist, new, len(s))
+        self.pairs = new
+        self.ref_pos[:] = s.position
+
+    def _evaluate(self, hist, wall_hist, dt) -> None:
+        s = self.state
+        self._mod.evaluate(s.position, s.velocity, s.angular_velocity, s.radius, self._invm,
+                           self._P, self.lengths, self.periodic, self.walls, self.wall_velocity,
+                           self.pairs, hist, wall_hist, self.cut, dt, self._fc, self._tc)
+
+    def _hold_constraints(self) -> None:
+        s = self.state
+        fixed = s.constraint == FIXED
+        s.velocity[fixed] = 0.0
+        s.angular_velocity[fixed] = 0.0
+        lateral = s.constraint == 2
+        for a in range(3):
+            if a != s.flow_axis:
+                s.velocity[lateral, a] = 0.0
+
+    # ---- diagnostics and checkpoints --------------------------------------------------------
+    def contact_force(self) -> tuple[np.ndarray, np.ndarray]:
+        """Interaction force and torque on each particle from the last evaluation."""
+        return self._fc.copy(), self._tc.copy()
+
+    def energy(self) -> dict[str, float]:
+        """Kinetic (translation, rotation) and gravitational potential energy, J."""
+        s = self.state
+        m = s.mass
+        kin = 0.5 * float(np.sum(m * np.sum(s.velocity**2, axis=1)))
+        rot = 0.5 * float(np.sum(s.inertia * np.sum(s.angular_velocity**2, axis=1)))
+        buoyant = m - (0.0 if self.fluid_density is None else self.fluid_density * s.volume)
+        pot = -float(np.sum(buoyant * (s.position @ self.gravity)))
+        return {"kinetic": kin, "rotational": rot, "potential": pot, "total": kin + rot + pot}
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Everything a restart needs to continue bitwise: particles, history, Verlet list."""
+        d = {f"particles/{k}": v for k, v in self.state.state_dict().items()}
+        d.update({"pairs": self.pairs.copy(), "hist": self.hist.copy(),
+                  "wall_hist": self.wall_hist.copy(), "ref_pos": self.ref_pos.copy(),
+                  "contact_force": self._fc.copy(), "contact_torque": self._tc.copy(),
+                  "time": np.array(self.time)})
+        return d
+
+    def load_state_dict(self, d) -> None:
+        s = ParticleState.from_state_dict({k.split("/", 1)[1]: v for k, v in d.items()
+                                           if k.startswith("particles/")})
+        if len(s) != len(self.state):
+            raise ValueError(f"checkpoint holds {len(s)} particles, this solver {len(self.state)}")
+        for k in ParticleState.ARRAYS:
+            getattr(self.state, k)[...] = getattr(s, k)
+        self.pairs = np.ascontiguousarray(d["pairs"], dtype=np.int64).reshape(-1, 2)
+        self.hist = np.ascontiguousarray(d["hist"], dtype=np.float64).reshape(-1, self.history_size)
+        self.wall_hist[...] = d["wall_hist"]
+        self.ref_pos[...] = d["ref_pos"]
+        self._fc[...] = d["contact_force"]
+        self._tc[...] = d["contact_torque"]
+        self.time = float(d["time"])
