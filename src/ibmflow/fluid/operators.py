@@ -24,6 +24,7 @@ def momentum_stage(u, v, w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
     H is advection plus ``nu_rk`` times the Laplacian (nu_rk = nu for explicit diffusion, 0 for
     Crank–Nicolson, whose explicit half enters through ``cn`` = alpha dt nu / 2). ``f*`` is the
     driving acceleration already multiplied by alpha dt. ``du`` etc. hold H of the previous stage.
+    The inner loop runs over 1-D row views, which lets LLVM vectorise it.
     """
     nx = u.shape[0] - 2
     ny = u.shape[1] - 2
@@ -31,54 +32,59 @@ def momentum_stage(u, v, w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
     dxi2 = dxi * dxi
     dyi2 = dyi * dyi
     dzi2 = dzi * dzi
+    q = 0.25
     for i in prange(1, nx + 1):
         for j in range(1, ny + 1):
+            u0, uxp, uxm, uyp, uym = u[i, j], u[i + 1, j], u[i - 1, j], u[i, j + 1], u[i, j - 1]
+            v0, vxp, vxm, vyp, vym = v[i, j], v[i + 1, j], v[i - 1, j], v[i, j + 1], v[i, j - 1]
+            w0, wxp, wxm, wyp, wym = w[i, j], w[i + 1, j], w[i - 1, j], w[i, j + 1], w[i, j - 1]
+            vxpym = v[i + 1, j - 1]
+            uxmyp = u[i - 1, j + 1]
+            du_r, dv_r, dw_r = du[i, j], dv[i, j], dw[i, j]
+            us_r, vs_r, ws_r = us[i, j], vs[i, j], ws[i, j]
             for k in range(1, nz + 1):
-                uc = u[i, j, k]
-                vc = v[i, j, k]
-                wc = w[i, j, k]
+                uc = u0[k]
+                vc = v0[k]
+                wc = w0[k]
                 # x-momentum at (i+1/2, j, k)
-                uuip = 0.25 * (u[i + 1, j, k] + uc) * (u[i + 1, j, k] + uc)
-                uuim = 0.25 * (u[i - 1, j, k] + uc) * (u[i - 1, j, k] + uc)
-                uvjp = 0.25 * (u[i, j + 1, k] + uc) * (v[i + 1, j, k] + vc)
-                uvjm = 0.25 * (uc + u[i, j - 1, k]) * (v[i + 1, j - 1, k] + v[i, j - 1, k])
-                uwkp = 0.25 * (u[i, j, k + 1] + uc) * (w[i + 1, j, k] + wc)
-                uwkm = 0.25 * (uc + u[i, j, k - 1]) * (w[i + 1, j, k - 1] + w[i, j, k - 1])
-                lap = ((u[i + 1, j, k] - 2.0 * uc + u[i - 1, j, k]) * dxi2
-                       + (u[i, j + 1, k] - 2.0 * uc + u[i, j - 1, k]) * dyi2
-                       + (u[i, j, k + 1] - 2.0 * uc + u[i, j, k - 1]) * dzi2)
+                uuip = q * (uxp[k] + uc) * (uxp[k] + uc)
+                uuim = q * (uxm[k] + uc) * (uxm[k] + uc)
+                uvjp = q * (uyp[k] + uc) * (vxp[k] + vc)
+                uvjm = q * (uc + uym[k]) * (vxpym[k] + vym[k])
+                uwkp = q * (u0[k + 1] + uc) * (wxp[k] + wc)
+                uwkm = q * (uc + u0[k - 1]) * (wxp[k - 1] + w0[k - 1])
+                lap = ((uxp[k] - 2.0 * uc + uxm[k]) * dxi2 + (uyp[k] - 2.0 * uc + uym[k]) * dyi2
+                       + (u0[k + 1] - 2.0 * uc + u0[k - 1]) * dzi2)
                 h = (-(uuip - uuim) * dxi - (uvjp - uvjm) * dyi - (uwkp - uwkm) * dzi
                      + nu_rk * lap)
-                us[i, j, k] = uc + gdt * h + zdt * du[i, j, k] + cn * lap + fx
-                du[i, j, k] = h
+                us_r[k] = uc + gdt * h + zdt * du_r[k] + cn * lap + fx
+                du_r[k] = h
                 # y-momentum at (i, j+1/2, k)
-                uvip = 0.25 * (uc + u[i, j + 1, k]) * (vc + v[i + 1, j, k])
-                uvim = 0.25 * (u[i - 1, j, k] + u[i - 1, j + 1, k]) * (vc + v[i - 1, j, k])
-                vvjp = 0.25 * (vc + v[i, j + 1, k]) * (vc + v[i, j + 1, k])
-                vvjm = 0.25 * (vc + v[i, j - 1, k]) * (vc + v[i, j - 1, k])
-                wvkp = 0.25 * (wc + w[i, j + 1, k]) * (v[i, j, k + 1] + vc)
-                wvkm = 0.25 * (w[i, j, k - 1] + w[i, j + 1, k - 1]) * (vc + v[i, j, k - 1])
-                lap = ((v[i + 1, j, k] - 2.0 * vc + v[i - 1, j, k]) * dxi2
-                       + (v[i, j + 1, k] - 2.0 * vc + v[i, j - 1, k]) * dyi2
-                       + (v[i, j, k + 1] - 2.0 * vc + v[i, j, k - 1]) * dzi2)
+                uvip = q * (uc + uyp[k]) * (vc + vxp[k])
+                uvim = q * (uxm[k] + uxmyp[k]) * (vc + vxm[k])
+                vvjp = q * (vc + vyp[k]) * (vc + vyp[k])
+                vvjm = q * (vc + vym[k]) * (vc + vym[k])
+                wvkp = q * (wc + wyp[k]) * (v0[k + 1] + vc)
+                wvkm = q * (w0[k - 1] + wyp[k - 1]) * (vc + v0[k - 1])
+                lap = ((vxp[k] - 2.0 * vc + vxm[k]) * dxi2 + (vyp[k] - 2.0 * vc + vym[k]) * dyi2
+                       + (v0[k + 1] - 2.0 * vc + v0[k - 1]) * dzi2)
                 h = (-(uvip - uvim) * dxi - (vvjp - vvjm) * dyi - (wvkp - wvkm) * dzi
                      + nu_rk * lap)
-                vs[i, j, k] = vc + gdt * h + zdt * dv[i, j, k] + cn * lap + fy
-                dv[i, j, k] = h
+                vs_r[k] = vc + gdt * h + zdt * dv_r[k] + cn * lap + fy
+                dv_r[k] = h
                 # z-momentum at (i, j, k+1/2)
-                uwip = 0.25 * (wc + w[i + 1, j, k]) * (uc + u[i, j, k + 1])
-                uwim = 0.25 * (wc + w[i - 1, j, k]) * (u[i - 1, j, k] + u[i - 1, j, k + 1])
-                vwjp = 0.25 * (wc + w[i, j + 1, k]) * (vc + v[i, j, k + 1])
-                vwjm = 0.25 * (wc + w[i, j - 1, k]) * (v[i, j - 1, k] + v[i, j - 1, k + 1])
-                wwkp = 0.25 * (wc + w[i, j, k + 1]) * (wc + w[i, j, k + 1])
-                wwkm = 0.25 * (wc + w[i, j, k - 1]) * (wc + w[i, j, k - 1])
-                lap = ((w[i + 1, j, k] - 2.0 * wc + w[i - 1, j, k]) * dxi2
-                       + (w[i, j + 1, k] - 2.0 * wc + w[i, j - 1, k]) * dyi2
-                       + (w[i, j, k + 1] - 2.0 * wc + w[i, j, k - 1]) * dzi2)
+                uwip = q * (wc + wxp[k]) * (uc + u0[k + 1])
+                uwim = q * (wc + wxm[k]) * (uxm[k] + uxm[k + 1])
+                vwjp = q * (wc + wyp[k]) * (vc + v0[k + 1])
+                vwjm = q * (wc + wym[k]) * (vym[k] + vym[k + 1])
+                wwkp = q * (wc + w0[k + 1]) * (wc + w0[k + 1])
+                wwkm = q * (wc + w0[k - 1]) * (wc + w0[k - 1])
+                lap = ((wxp[k] - 2.0 * wc + wxm[k]) * dxi2 + (wyp[k] - 2.0 * wc + wym[k]) * dyi2
+                       + (w0[k + 1] - 2.0 * wc + w0[k - 1]) * dzi2)
                 h = (-(uwip - uwim) * dxi - (vwjp - vwjm) * dyi - (wwkp - wwkm) * dzi
                      + nu_rk * lap)
-                ws[i, j, k] = wc + gdt * h + zdt * dw[i, j, k] + cn * lap + fz
-                dw[i, j, k] = h
+                ws_r[k] = wc + gdt * h + zdt * dw_r[k] + cn * lap + fz
+                dw_r[k] = h
 
 
 @nb.njit(**_JIT)
@@ -89,11 +95,11 @@ def divergence(u, v, w, dxi, dyi, dzi, scale, out):
     nz = u.shape[2] - 2
     for i in prange(1, nx + 1):
         for j in range(1, ny + 1):
+            u0, uxm, v0, vym, w0 = u[i, j], u[i - 1, j], v[i, j], v[i, j - 1], w[i, j]
+            o = out[i - 1, j - 1]
             for k in range(1, nz + 1):
-                out[i - 1, j - 1, k - 1] = scale * (
-                    (u[i, j, k] - u[i - 1, j, k]) * dxi
-                    + (v[i, j, k] - v[i, j - 1, k]) * dyi
-                    + (w[i, j, k] - w[i, j, k - 1]) * dzi)
+                o[k - 1] = scale * ((u0[k] - uxm[k]) * dxi + (v0[k] - vym[k]) * dyi
+                                    + (w0[k] - w0[k - 1]) * dzi)
 
 
 @nb.njit(**_JIT)
@@ -110,11 +116,13 @@ def project(us, vs, ws, p, dxi, dyi, dzi, c, u, v, w):
     cz = c * dzi
     for i in prange(1, nx + 1):
         for j in range(1, ny + 1):
+            p0, pxp, pyp = p[i, j], p[i + 1, j], p[i, j + 1]
+            u0, v0, w0, us0, vs0, ws0 = u[i, j], v[i, j], w[i, j], us[i, j], vs[i, j], ws[i, j]
             for k in range(1, nz + 1):
-                pc = p[i, j, k]
-                u[i, j, k] = us[i, j, k] - cx * (p[i + 1, j, k] - pc)
-                v[i, j, k] = vs[i, j, k] - cy * (p[i, j + 1, k] - pc)
-                w[i, j, k] = ws[i, j, k] - cz * (p[i, j, k + 1] - pc)
+                pc = p0[k]
+                u0[k] = us0[k] - cx * (pxp[k] - pc)
+                v0[k] = vs0[k] - cy * (pyp[k] - pc)
+                w0[k] = ws0[k] - cz * (p0[k + 1] - pc)
 
 
 @nb.njit(**_JIT)
