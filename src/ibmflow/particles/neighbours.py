@@ -50,7 +50,7 @@ def candidate_pairs(pos, radius, lengths, periodic, cutoff):
     for i in range(n):
         c = 0
         for a in range(3):
-            ia = int((pos[i, a] - lo[a]) / width[a])
+            ia = int(np.floor((pos[i, a] - lo[a]) / width[a]))
             if periodic[a]:
                 ia %= nc[a]
             ia = min(max(ia, 0), nc[a] - 1)
