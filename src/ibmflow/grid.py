@@ -62,9 +62,11 @@ class Grid:
         return a[1:-1, 1:-1, 1:-1]
 
     def fill_velocity(self, comps: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        from ibmflow.fluid.operators import fill_ghosts
+
+        per = np.array(self.periodic)
         for c, f in enumerate(comps):
-            for a in range(3):
-                self._fill(f, a, normal=(a == c), comp=c)
+            fill_ghosts(f, c, per, self.wall_velocity)
 
     def fill_scalar(self, f: np.ndarray) -> None:
         """Ghosts of a cell-centred scalar with zero normal gradient at walls."""
@@ -75,21 +77,6 @@ class Grid:
                 f[lo], f[hi] = f[last], f[first]
             else:
                 f[lo], f[hi] = f[first], f[last]
-
-    def _fill(self, f: np.ndarray, a: int, normal: bool, comp: int) -> None:
-        n = self.cells[a]
-        lo, hi = _slices(a, 0), _slices(a, n + 1)
-        if self.periodic[a]:
-            f[lo] = f[_slices(a, n)]
-            f[hi] = f[_slices(a, 1)]
-        elif normal:
-            f[lo] = 0.0  # face 0 is the low wall
-            f[_slices(a, n)] = 0.0  # face n is the high wall
-            f[hi] = 0.0
-        else:
-            u_lo, u_hi = self.wall_velocity[a, 0, comp], self.wall_velocity[a, 1, comp]
-            f[lo] = 2.0 * u_lo - f[_slices(a, 1)]
-            f[hi] = 2.0 * u_hi - f[_slices(a, n)]
 
 
 def _slices(axis: int, index: int) -> tuple:

@@ -88,25 +88,47 @@ def momentum_stage(u, v, w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
 
 
 @nb.njit(**_JIT)
-def divergence(u, v, w, dxi, dyi, dzi, scale, out):
-    """``out[i-1,j-1,k-1] = scale * div(u)`` at cell centres (out has no ghosts)."""
+def divergence(u, v, w, dxi, dyi, dzi, scale, out, comp):
+    """``out[i-1,j-1,k-1] = scale * div(u)`` at cell centres (out has no ghosts).
+
+    Returns the interior sum of component ``comp`` (0, 1, 2; -1 for none), summed row by row so
+    the result does not depend on the thread count.
+    """
     nx = u.shape[0] - 2
     ny = u.shape[1] - 2
     nz = u.shape[2] - 2
+    rows = np.zeros(nx)
     for i in prange(1, nx + 1):
+        acc = 0.0
         for j in range(1, ny + 1):
             u0, uxm, v0, vym, w0 = u[i, j], u[i - 1, j], v[i, j], v[i, j - 1], w[i, j]
             o = out[i - 1, j - 1]
             for k in range(1, nz + 1):
                 o[k - 1] = scale * ((u0[k] - uxm[k]) * dxi + (v0[k] - vym[k]) * dyi
                                     + (w0[k] - w0[k - 1]) * dzi)
+            if comp == 0:
+                for k in range(1, nz + 1):
+                    acc += u0[k]
+            elif comp == 1:
+                for k in range(1, nz + 1):
+                    acc += v0[k]
+            elif comp == 2:
+                for k in range(1, nz + 1):
+                    acc += w0[k]
+        rows[i - 1] = acc
+    total = 0.0
+    for i in range(nx):
+        total += rows[i]
+    return total
 
 
 @nb.njit(**_JIT)
-def project(us, vs, ws, p, dxi, dyi, dzi, c, u, v, w):
-    """Projection (Chorin 1968): ``u = u* - c grad p`` on the faces 1..n of each axis.
+def project(us, vs, ws, phi, dxi, dyi, dzi, c, px, py, pz, sx, sy, sz, u, v, w):
+    """Projection (Chorin 1968): ``u = u* - c grad(phi) + s`` on the faces 1..n of each axis.
 
-    ``p`` carries its ghosts (zero normal gradient at walls), so wall faces are left unchanged.
+    ``phi`` is the cell-centred solution without ghosts; on the last face of an axis the gradient
+    wraps (periodic, ``p* = True``) or is zero (a wall: the normal velocity stays the wall's).
+    ``s*`` is a uniform shift per component (the flow-rate correction).
     """
     nx = u.shape[0] - 2
     ny = u.shape[1] - 2
@@ -115,24 +137,85 @@ def project(us, vs, ws, p, dxi, dyi, dzi, c, u, v, w):
     cy = c * dyi
     cz = c * dzi
     for i in prange(1, nx + 1):
+        ip = i if i < nx else 0
+        gx = 1.0 if (i < nx or px) else 0.0
         for j in range(1, ny + 1):
-            p0, pxp, pyp = p[i, j], p[i + 1, j], p[i, j + 1]
+            jp = j if j < ny else 0
+            gy = 1.0 if (j < ny or py) else 0.0
+            p0, pxp, pyp = phi[i - 1, j - 1], phi[ip, j - 1], phi[i - 1, jp]
             u0, v0, w0, us0, vs0, ws0 = u[i, j], v[i, j], w[i, j], us[i, j], vs[i, j], ws[i, j]
             for k in range(1, nz + 1):
-                pc = p0[k]
-                u0[k] = us0[k] - cx * (pxp[k] - pc)
-                v0[k] = vs0[k] - cy * (pyp[k] - pc)
-                w0[k] = ws0[k] - cz * (p0[k + 1] - pc)
+                pc = p0[k - 1]
+                u0[k] = us0[k] - gx * cx * (pxp[k - 1] - pc) + sx
+                v0[k] = vs0[k] - gy * cy * (pyp[k - 1] - pc) + sy
+            for k in range(1, nz):
+                w0[k] = ws0[k] - cz * (p0[k] - p0[k - 1]) + sz
+    # the last z-face, in its own loop (inside the loop above numba 0.68 mis-compiles it)
+    gz = cz if pz else 0.0
+    for i in prange(1, nx + 1):
+        for j in range(1, ny + 1):
+            w[i, j, nz] = ws[i, j, nz] - gz * (phi[i - 1, j - 1, 0] - phi[i - 1, j - 1, nz - 1]) + sz
 
 
 @nb.njit(**_JIT)
-def scatter_interior(src, dst):
-    """``dst[1:-1,1:-1,1:-1] = src`` (parallel copy into a ghosted array)."""
-    nx, ny, nz = src.shape
-    for i in prange(nx):
-        for j in range(ny):
-            for k in range(nz):
-                dst[i + 1, j + 1, k + 1] = src[i, j, k]
+def fill_ghosts(f, comp, periodic, wall_velocity):
+    """Ghost layers of velocity component ``comp`` (see ibmflow.grid for the rules)."""
+    n0 = f.shape[0] - 2
+    n1 = f.shape[1] - 2
+    n2 = f.shape[2] - 2
+    # axis 0
+    if periodic[0]:
+        for j in prange(n1 + 2):
+            for k in range(n2 + 2):
+                f[0, j, k] = f[n0, j, k]
+                f[n0 + 1, j, k] = f[1, j, k]
+    elif comp == 0:
+        for j in prange(n1 + 2):
+            for k in range(n2 + 2):
+                f[0, j, k] = 0.0
+                f[n0, j, k] = 0.0
+                f[n0 + 1, j, k] = 0.0
+    else:
+        lo = 2.0 * wall_velocity[0, 0, comp]
+        hi = 2.0 * wall_velocity[0, 1, comp]
+        for j in prange(n1 + 2):
+            for k in range(n2 + 2):
+                f[0, j, k] = lo - f[1, j, k]
+                f[n0 + 1, j, k] = hi - f[n0, j, k]
+    # axis 1
+    for i in prange(n0 + 2):
+        if periodic[1]:
+            for k in range(n2 + 2):
+                f[i, 0, k] = f[i, n1, k]
+                f[i, n1 + 1, k] = f[i, 1, k]
+        elif comp == 1:
+            for k in range(n2 + 2):
+                f[i, 0, k] = 0.0
+                f[i, n1, k] = 0.0
+                f[i, n1 + 1, k] = 0.0
+        else:
+            lo = 2.0 * wall_velocity[1, 0, comp]
+            hi = 2.0 * wall_velocity[1, 1, comp]
+            for k in range(n2 + 2):
+                f[i, 0, k] = lo - f[i, 1, k]
+                f[i, n1 + 1, k] = hi - f[i, n1, k]
+    # axis 2
+    for i in prange(n0 + 2):
+        if periodic[2]:
+            for j in range(n1 + 2):
+                f[i, j, 0] = f[i, j, n2]
+                f[i, j, n2 + 1] = f[i, j, 1]
+        elif comp == 2:
+            for j in range(n1 + 2):
+                f[i, j, 0] = 0.0
+                f[i, j, n2] = 0.0
+                f[i, j, n2 + 1] = 0.0
+        else:
+            lo = 2.0 * wall_velocity[2, 0, comp]
+            hi = 2.0 * wall_velocity[2, 1, comp]
+            for j in range(n1 + 2):
+                f[i, j, 0] = lo - f[i, j, 1]
+                f[i, j, n2 + 1] = hi - f[i, j, n2]
 
 
 @nb.njit(**_JIT)
@@ -159,14 +242,3 @@ def max_abs_interior(a):
             if out != out:
                 return out
     return out
-
-
-@nb.njit(**_JIT)
-def add_constant_interior(a, c):
-    nx = a.shape[0] - 2
-    ny = a.shape[1] - 2
-    nz = a.shape[2] - 2
-    for i in prange(1, nx + 1):
-        for j in range(1, ny + 1):
-            for k in range(1, nz + 1):
-                a[i, j, k] += c

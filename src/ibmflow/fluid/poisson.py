@@ -35,23 +35,37 @@ def eigenvalues(kind: str, ncells: int, h: float) -> np.ndarray:
     return -4.0 * np.sin(np.pi * k / (2 * ncells)) ** 2 / h**2
 
 
+# diagonal end entries of the 1-D second difference (times h^2) for the line solver
+_END = {NEUMANN: -1.0, DIRICHLET_CELL: -3.0, DIRICHLET_FACE: -2.0}
+
+
 class SpectralSolver:
     """Solves ``(a + b L) x = r`` for the interior unknowns (no ghosts) of one staggered variable.
 
     ``kinds[axis]`` is one of periodic / neumann / dirichlet_cell / dirichlet_face. With ``a = 0``
     (Poisson) the null mode of an all-periodic/Neumann operator is set to zero (zero-mean solution).
+    With ``line_solve`` a wall axis other than z is solved by batched Thomas sweeps instead of a
+    sine/cosine transform pair (the same exact inverse, at lower cost).
     """
 
     def __init__(self, kinds: tuple[str, str, str], cells: tuple[int, int, int],
-                 spacing: tuple[float, float, float], workers: int = 1):
+                 spacing: tuple[float, float, float], workers: int = 1, line_solve: bool = False):
         self.kinds = kinds
         self.workers = workers
+        walls = [a for a in range(3) if kinds[a] != PERIODIC]
+        # the Thomas sweeps vectorise across the contiguous axis, so solve along y or x, never z
+        lines = [a for a in (1, 0) if a in walls]
+        self.line_axis = lines[0] if (line_solve and lines) else None
         self.periodic_axes = tuple(a for a in range(3) if kinds[a] == PERIODIC)
-        self.real_axes = tuple(a for a in range(3) if kinds[a] != PERIODIC)
+        self.real_axes = tuple(a for a in walls if a != self.line_axis)
         self.shape = tuple(cells[a] - 1 if kinds[a] == DIRICHLET_FACE else cells[a]
                            for a in range(3))
+        self.spacing = spacing
         lam = []
         for a in range(3):
+            if a == self.line_axis:
+                lam.append(np.zeros((1, 1, 1)))
+                continue
             e = eigenvalues(kinds[a], cells[a], spacing[a])
             if self.periodic_axes and a == self.periodic_axes[-1]:
                 e = e[: cells[a] // 2 + 1]  # rfft keeps the non-negative half
@@ -59,6 +73,8 @@ class SpectralSolver:
             sh[a] = e.size
             lam.append(e.reshape(sh))
         self.lam = lam[0] + lam[1] + lam[2]
+        if self.line_axis is not None:
+            self.lam = np.take(self.lam, 0, axis=self.line_axis)  # eigenvalues of the other axes
         self._inverse_cache: dict[tuple[float, float], np.ndarray] = {}
 
     def _inverse(self, a: float, b: float) -> np.ndarray:
@@ -84,7 +100,10 @@ class SpectralSolver:
             x = fwd(x, type=t, axis=ax, workers=w, overwrite_x=True)
         if self.periodic_axes:
             x = sfft.rfftn(x, axes=self.periodic_axes, workers=w, overwrite_x=True)
-        x *= self._inverse(a, b)
+        if self.line_axis is None:
+            x *= self._inverse(a, b)
+        else:
+            self._line_solve(x, a, b)
         if self.periodic_axes:
             s = [self.shape[ax] for ax in self.periodic_axes]
             x = sfft.irfftn(x, s=s, axes=self.periodic_axes, workers=w, overwrite_x=True)
@@ -92,3 +111,17 @@ class SpectralSolver:
             _, inv, t = _REAL[self.kinds[ax]]
             x = inv(x, type=t, axis=ax, workers=w, overwrite_x=True)
         return x
+
+    def _line_solve(self, x: np.ndarray, a: float, b: float) -> None:
+        from ibmflow.fluid.tridiagonal import solve_along
+
+        ax = self.line_axis
+        kind = self.kinds[ax]
+        pin = a == 0.0 and kind == NEUMANN
+        if not x.flags.c_contiguous:
+            raise RuntimeError("spectral array is not contiguous")
+        solve_along(x, ax, self.lam, a, b, self.spacing[ax], _END[kind], _END[kind], pin)
+        if pin and np.all(self.lam.flat[0] == 0.0):
+            line = [0, 0, 0]
+            line[ax] = slice(None)
+            x[tuple(line)] -= x[tuple(line)].mean()  # the null mode: zero mean

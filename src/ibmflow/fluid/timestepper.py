@@ -57,18 +57,19 @@ class FluidSolver:
         self.drive = drive
         z = grid.zeros
         self.u, self.v, self.w = z(), z(), z()
-        self.p = z()
+        self.phi = np.zeros(grid.cells)  # kinematic pressure of the last stage, no ghosts
         self._star = (z(), z(), z())
         self._hold = (z(), z(), z())
         self._rhs = np.zeros(grid.cells)
         kinds = tuple(PERIODIC if per else NEUMANN for per in grid.periodic)
-        self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers)
+        self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers, line_solve=True)
         self.helmholtz: list[SpectralSolver] = []
         if viscous == "crank_nicolson":
             for c in range(3):
                 kc = tuple(PERIODIC if grid.periodic[a] else
                            (DIRICHLET_FACE if a == c else DIRICHLET_CELL) for a in range(3))
-                self.helmholtz.append(SpectralSolver(kc, grid.cells, grid.spacing, workers))
+                self.helmholtz.append(SpectralSolver(kc, grid.cells, grid.spacing, workers,
+                                                     line_solve=True))
         self.mean_pressure_gradient = drive.value if drive.kind == "pressure_gradient" else 0.0
         self.stage_hooks: list = []  # callables(solver, stage, alpha_dt), run after each projection
 
@@ -88,6 +89,9 @@ class FluidSolver:
         us, vs, ws = self._star
         du, dv, dw = self._hold
         explicit = self.viscous == "explicit"
+        per = g.periodic
+        bulk = self.drive.kind == "bulk_velocity"
+        comp = self.drive.axis if bulk else -1
         shift_sum = 0.0
         for stage in range(3):
             gam, zet = RK3_GAMMA[stage], RK3_ZETA[stage]
@@ -105,16 +109,16 @@ class FluidSolver:
             if not explicit:
                 self._helmholtz(cn)
                 g.fill_velocity(self._star)
-            ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs)
-            phi = self.poisson.solve(self._rhs)
-            ops.scatter_interior(phi, self.p)
-            g.fill_scalar(self.p)
-            ops.project(us, vs, ws, self.p, dxi, dyi, dzi, adt, self.u, self.v, self.w)
-            if self.drive.kind == "bulk_velocity":
-                comp = self.velocity[self.drive.axis]
-                shift = self.drive.value - float(np.mean(g.interior(comp)))
-                ops.add_constant_interior(comp, shift)
-                shift_sum += shift
+            total = ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs, comp)
+            self.phi = self.poisson.solve(self._rhs)
+            # the mean of grad(phi) along a periodic axis vanishes, so the projected flow rate is
+            # that of u*: the flow-rate shift is known before projecting and fused into it
+            shift = [0.0, 0.0, 0.0]
+            if bulk:
+                shift[comp] = self.drive.value - total / g.ncells
+                shift_sum += shift[comp]
+            ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
+                        shift[0], shift[1], shift[2], self.u, self.v, self.w)
             g.fill_velocity(self.velocity)
             for hook in self.stage_hooks:
                 hook(self, stage, adt)
@@ -143,8 +147,15 @@ class FluidSolver:
         g = self.grid
         dxi, dyi, dzi = (1.0 / h for h in g.spacing)
         out = np.empty(g.cells)
-        ops.divergence(self.u, self.v, self.w, dxi, dyi, dzi, 1.0, out)
+        ops.divergence(self.u, self.v, self.w, dxi, dyi, dzi, 1.0, out, -1)
         return float(np.max(np.abs(out)))
+
+    def pressure(self) -> np.ndarray:
+        """Kinematic pressure (p / rho) at cell centres with ghosts (zero gradient at walls)."""
+        p = self.grid.zeros()
+        p[1:-1, 1:-1, 1:-1] = self.phi
+        self.grid.fill_scalar(p)
+        return p
 
     def max_speeds(self) -> tuple[float, float, float]:
         return tuple(ops.max_abs_interior(c) for c in self.velocity)  # type: ignore[return-value]
