@@ -12,7 +12,8 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BeforeValidator, Field, create_model, model_validator
 
-from ibmflow.config.base import Length, Model, PressureGradient, Time, Velocity, Viscosity, Density
+from ibmflow.config.base import Density, Length, Model, PressureGradient, Time, Velocity, Viscosity
+from ibmflow.config.output import Output
 from ibmflow.registry import REGISTRIES
 
 Axis = Literal["x", "y", "z"]
@@ -149,14 +150,6 @@ class TimeConfig(Model):
         if self.end is None and self.steps is None:
             raise ValueError("give end (simulated time) or steps")
         return self
-
-
-class Progress(Model):
-    every: Annotated[int, Field(ge=0)] = Field(0, description="progress line every N steps (0: off)")
-
-
-class Output(Model):
-    progress: Progress = Progress()
 
 
 class BaseScene(Model):
