@@ -29,7 +29,7 @@ class DemSolver:
     walls at 0 and L), ``gravity`` (m/s^2), ``steps_per_contact`` (sub-steps per contact
     duration), ``fluid_density`` (adds buoyancy -rho_f V g), ``wall_velocity`` ((3, 2, 3):
     axis, low/high, velocity), ``skin`` (Verlet-list skin, default a tenth of the smallest
-    radius).
+    diameter).
     """
 
     def __init__(self, state: ParticleState, interactions: Sequence[Any], lengths, periodic,
@@ -58,7 +58,7 @@ class DemSolver:
         rmax = float(state.radius.max()) if n else 0.0
         rmin = float(state.radius.min()) if n else 0.0
         self.cut = max([m.reach(p, rmax) for m, p in zip(self.models, self.params)] + [0.0])
-        self.skin = 0.1 * rmin if skin is None else float(skin)
+        self.skin = 0.2 * rmin if skin is None else float(skin)
         self.history_size = int(self._mod.HISTORY_SIZE)
         mass = state.mass
         self._invm = np.where(state.constraint == FIXED, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))

@@ -83,6 +83,7 @@ def candidate_pairs(pos, radius, lengths, periodic, cutoff):
     out = np.empty((cap, 2), np.int64)
     m = 0
     for i in range(n):
+        m0 = m
         ci = cell[i]
         c2 = ci % nc[2]
         c1 = (ci // nc[2]) % nc[1]
@@ -124,6 +125,11 @@ def candidate_pairs(pos, radius, lengths, periodic, cutoff):
                             out[m, 0] = i
                             out[m, 1] = j
                             m += 1
-    out = out[:m]
-    key = out[:, 0] * n + out[:, 1]
-    return out[np.argsort(key)].copy()
+        for q in range(m0 + 1, m):  # insertion sort of i's few partners: output sorted by (i, j)
+            j = out[q, 1]
+            p = q - 1
+            while p >= m0 and out[p, 1] > j:
+                out[p + 1, 1] = out[p, 1]
+                p -= 1
+            out[p + 1, 1] = j
+    return out[:m].copy()
