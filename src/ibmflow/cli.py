@@ -1,4 +1,4 @@
-"""The ``ibmflow`` command: validate, schema, plugins, run."""
+"""The ``ibmflow`` command: validate, schema, plugins, run, plot."""
 
 from __future__ import annotations
 
@@ -87,14 +87,43 @@ def cmd_run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "scene.json", scene.model_dump(mode="json"))
     progress = args.progress if args.progress is not None else None
+    rerun = args.rerun
+    if rerun is not None and rerun not in ("spawn", "connect") and not rerun.startswith("connect="):
+        rerun = str(Path(rerun).resolve())  # a file path is relative to where the command runs
     try:
-        sim, summary = run_scene(scene, threads=args.threads, progress_every=progress)
+        sim, summary = run_scene(scene, threads=args.threads, progress_every=progress, out_dir=out,
+                                 rerun=rerun, restart=args.restart)
     except InstabilityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
+    except (FileNotFoundError, ValueError) as exc:
+        if args.restart is None:
+            raise
+        print(f"error: cannot restart from {args.restart}: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     write_json(out / "summary.json", summary)
     if not args.quiet:
         _print_summary(summary, out)
+    return 0
+
+
+def cmd_plot(args) -> int:
+    folder = Path(args.dir)
+    if not folder.is_dir():
+        print(f"error: {folder} is not a run folder", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        from ibmflow.output.plots import plot_run
+    except ImportError as exc:  # pragma: no cover - matplotlib is the viz extra
+        print(f"error: ibmflow plot needs matplotlib (pip install 'ibmflow[viz]'): {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    written = plot_run(folder)
+    if not written:
+        print(f"{folder}: nothing to plot (no timeseries.csv or profiles/*.csv; add output.diagnostics "
+              f"or output.plot to the scene)", file=sys.stderr)
+        return 1
+    for p in written:
+        print(p)
     return 0
 
 
@@ -124,7 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--threads", type=int, help="numba and FFT threads (default: all cores)")
     sp.add_argument("--progress", type=int, metavar="N", help="progress line every N steps")
     sp.add_argument("--quiet", action="store_true", help="do not print the summary")
+    sp.add_argument("--rerun", metavar="out.rrd|spawn|connect[=ADDR]",
+                    help="stream to Rerun: save a recording, open a viewer, or connect to one")
+    sp.add_argument("--restart", metavar="CKPT",
+                    help="continue from a checkpoint file (or the newest in a folder)")
     sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("plot", help="draw the time series and declared figures of a finished run")
+    sp.add_argument("dir", help="run folder (holds timeseries.csv, profiles/)")
+    sp.set_defaults(func=cmd_plot)
     return p
 
 

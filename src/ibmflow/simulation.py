@@ -14,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from ibmflow.config.output import Guard
 from ibmflow.config.scene import BaseScene, Walls
 from ibmflow.fluid import operators as ops
 from ibmflow.fluid.timestepper import (RK3_IMAG_BOUND, Drive, FluidSolver,
@@ -73,6 +74,30 @@ class Simulation:
         self.scene = scene
         self.threads = set_threads(threads)
         self.grid = build_grid(scene)
+        self.fluid = self.particles = self.forcing = self.dem = None
+        self.rho = self.nu = 0.0
+        if scene.fluid is not None:
+            self._build_fluid(scene)
+        if scene.particles is not None:
+            self._build_particles(scene)
+        self.time = 0.0
+        self.step_count = 0
+        self.dt = 0.0
+        self.callbacks: list[Callback] = []
+        self.stop_reason = ""
+        self.watch = Stopwatch()
+        self._steady_prev: np.ndarray | None = None
+        self.steady_rate = math.inf
+        self._viscous_limit = viscous_dt_limit(self.grid, self.nu) if self.fluid else math.inf
+        self._velocity_scale = self._driving_velocity_scale() if self.fluid else 0.0
+        out = getattr(scene, "output", None)
+        self.guard = out.guard if out is not None else Guard()
+        self.failure_checkpoint = None  # path where a guard failure saves the last good state
+        self._last_good: dict | None = None
+        self.last_cfl = 0.0
+
+    # --- assembly: only the stages the scene needs ----------------------------------------------
+    def _build_fluid(self, scene: BaseScene) -> None:
         fl = scene.fluid
         self.rho, self.nu = fl.density, fl.nu
         drv = scene.driving
@@ -84,16 +109,41 @@ class Simulation:
         self.fluid = FluidSolver(self.grid, self.nu, scene.time.viscous, drive, self.threads)
         init = REGISTRIES["initial"].get(scene.initial.kind)
         self.fluid.set_velocity(*init.velocity(scene.initial, self.grid, self.nu, 0.0))
-        self.time = 0.0
-        self.step_count = 0
-        self.dt = 0.0
-        self.callbacks: list[Callback] = []
-        self.stop_reason = ""
-        self.watch = Stopwatch()
-        self._steady_prev: np.ndarray | None = None
-        self.steady_rate = math.inf
-        self._viscous_limit = viscous_dt_limit(self.grid, self.nu)
-        self._velocity_scale = self._driving_velocity_scale()
+
+    def _build_particles(self, scene: BaseScene) -> None:
+        from ibmflow.config.particles import build_particles
+
+        dom = scene.domain
+        self.particles = build_particles(scene.particles, dom.lengths, dom.periodic)
+        if scene.interactions:
+            from ibmflow.dem import DemSolver
+
+            self.dem = DemSolver(self.particles, list(scene.interactions), dom.lengths, dom.periodic,
+                                 gravity=scene.gravity, steps_per_contact=scene.dem.steps_per_contact,
+                                 fluid_density=scene.fluid.density if scene.fluid else None,
+                                 wall_velocity=self.grid.wall_velocity, skin=scene.dem.skin)
+        if self.fluid is not None:
+            from ibmflow.forcing.coupling import ParticleCoupling
+
+            cls = REGISTRIES["forcing"].get(scene.forcing.kind)
+            scheme = cls(scene.forcing, self.grid, self.rho)
+            self.forcing = ParticleCoupling(scheme, self.particles, self.fluid, self.rho,
+                                            scene.gravity)
+
+    def _advance(self, dt: float) -> None:
+        """One step of every stage the scene has."""
+        if self.forcing is not None:
+            self.forcing.begin_step()
+        if self.fluid is not None:
+            self.fluid.step(dt)
+        if self.forcing is not None:
+            self.forcing.end_step(dt)
+            if self.dem is None:
+                self.forcing.move(dt)
+        if self.dem is not None:
+            hf = self.forcing.hydro_force if self.forcing is not None else None
+            ht = self.forcing.hydro_torque if self.forcing is not None else None
+            self.dem.advance(dt, hf, ht)
 
     # --- physics helpers ---------------------------------------------------------------------
     @property
@@ -117,6 +167,8 @@ class Simulation:
         t = self.scene.time
         if t.dt != "auto":
             dt = float(t.dt)
+        elif self.fluid is None:
+            dt = float(t.dt_max)  # a dry DEM run sub-steps each outer step by the contact time
         else:
             speeds = self.fluid.max_speeds()
             h = self.grid.spacing
@@ -152,9 +204,11 @@ class Simulation:
         return False
 
     def step(self) -> None:
+        if self._last_good is None and self.guard.keep_last_good:
+            self._keep_last_good()  # the state a failure in this step falls back to
         dt = self.choose_dt()
         t0 = _time.perf_counter()
-        self.fluid.step(dt)
+        self._advance(dt)
         elapsed = _time.perf_counter() - t0
         if self.step_count > 0:
             self.watch.stepping += elapsed
@@ -187,35 +241,176 @@ class Simulation:
         t_visc = min(walls or self.grid.lengths) ** 2 / self.nu
         self.steady_rate = change * t_visc / scale if scale > 0 else 0.0
 
+    # --- state (checkpoints, restart, last good state) -----------------------------------------
+    STATEFUL = ("particles", "dem", "forcing", "motion")  # optional parts with state_dict()
+
+    def _state_views(self) -> dict:
+        """The state as live arrays (no copies): everything a bitwise restart needs."""
+        f = self.fluid
+        d = {"step": np.int64(self.step_count), "time": np.float64(self.time),
+             "dt": np.float64(self.dt), "steady_rate": np.float64(self.steady_rate),
+             "last_cfl": np.float64(self.last_cfl),
+             "fluid/u": f.u, "fluid/v": f.v, "fluid/w": f.w, "fluid/phi": f.phi,
+             "fluid/hold_u": f._hold[0], "fluid/hold_v": f._hold[1], "fluid/hold_w": f._hold[2],
+             "fluid/mean_pressure_gradient": np.float64(f.mean_pressure_gradient)}
+        for name in self.STATEFUL:
+            part = getattr(self, name, None)
+            if part is not None and hasattr(part, "state_dict"):
+                d.update({f"{name}/{k}": v for k, v in part.state_dict().items()})
+        rng = getattr(self, "rng", None)
+        if isinstance(rng, np.random.Generator):
+            import json
+
+            d["rng/state"] = json.dumps(rng.bit_generator.state)
+        return d
+
+    def state_dict(self) -> dict:
+        """A copy of the full state (``load_state_dict`` restores it bitwise)."""
+        return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._state_views().items()}
+
+    def load_state_dict(self, d: dict) -> None:
+        f = self.fluid
+        for key, arr in (("fluid/u", f.u), ("fluid/v", f.v), ("fluid/w", f.w),
+                         ("fluid/hold_u", f._hold[0]), ("fluid/hold_v", f._hold[1]),
+                         ("fluid/hold_w", f._hold[2])):
+            if np.shape(d[key]) != arr.shape:
+                raise ValueError(f"checkpoint {key} has shape {np.shape(d[key])}, this grid needs "
+                                 f"{arr.shape}")
+            arr[...] = d[key]
+        f.phi = np.array(d["fluid/phi"], dtype=np.float64)
+        f.mean_pressure_gradient = float(d["fluid/mean_pressure_gradient"])
+        self.step_count, self.time = int(d["step"]), float(d["time"])
+        self.dt, self.steady_rate = float(d["dt"]), float(d["steady_rate"])
+        self.last_cfl = float(d.get("last_cfl", 0.0))
+        for name in self.STATEFUL:
+            part = getattr(self, name, None)
+            sub = {k[len(name) + 1:]: v for k, v in d.items() if k.startswith(name + "/")}
+            if (part is not None and hasattr(part, "load_state_dict")) != bool(sub):
+                raise ValueError(f"checkpoint and scene disagree on '{name}' "
+                                 f"({'in' if sub else 'not in'} the checkpoint)")
+            if sub:
+                part.load_state_dict(sub)
+        if "rng/state" in d and isinstance(getattr(self, "rng", None), np.random.Generator):
+            import json
+
+            self.rng.bit_generator.state = json.loads(str(d["rng/state"]))
+        self._last_good = None
+
+    def _keep_last_good(self) -> None:
+        """Copy the state into reused buffers (one memcpy per array, no allocation)."""
+        views = self._state_views()
+        kept = self._last_good
+        if kept is None:
+            self._last_good = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in views.items()}
+            return
+        for k, v in views.items():
+            old = kept.get(k)
+            if isinstance(v, np.ndarray) and isinstance(old, np.ndarray) and old.shape == v.shape \
+                    and old.dtype == v.dtype and v.ndim > 0:
+                np.copyto(old, v)
+            else:
+                kept[k] = v.copy() if isinstance(v, np.ndarray) else v
+
     # --- guards ------------------------------------------------------------------------------
     def _guard(self) -> None:
+        """Non-finite values, CFL above the limit, divergence above the threshold: stop now."""
+        if self.particles is not None:
+            for name in ("position", "velocity", "angular_velocity"):
+                bad = np.argwhere(~np.isfinite(getattr(self.particles, name)))
+                if bad.size:
+                    self._fail(f"particle {name}", f"non-finite particle {name}",
+                               where=f"particle {bad[0][0]}")
+        if self.fluid is None:
+            if self.guard.keep_last_good:
+                self._keep_last_good()
+            return
         speeds = self.fluid.max_speeds()
         if not all(math.isfinite(s) for s in speeds):
             self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())
-        cfl = self.dt * sum(s / h for s, h in zip(speeds, self.grid.spacing))
-        if cfl > RK3_IMAG_BOUND:
-            self._fail("CFL", f"advective CFL number {cfl:.3g} exceeds the RK3 bound "
-                              f"{RK3_IMAG_BOUND:.3f}")
+        h = self.grid.spacing
+        rate = sum(s / hi for s, hi in zip(speeds, h))
+        cfl = self.dt * rate
+        limit = self.guard.cfl if self.guard.cfl is not None else RK3_IMAG_BOUND
+        if cfl > limit:
+            self._fail("CFL", f"advective CFL number {cfl:.3g} exceeds the limit {limit:.3f}",
+                       where=self._where_fastest())
         self.last_cfl = cfl
+        threshold = self.guard.divergence
+        if threshold is not None:
+            if threshold == "auto":
+                # forcing after the projection (volume fraction, seed eq. 68) leaves the interface
+                # cells non-solenoidal by design: the automatic threshold does not apply there
+                post = self.forcing is not None and self.forcing.scheme.stage == "post_projection"
+                threshold = None if post else 1e-6 * rate
+        if threshold is not None:
+            div = self.fluid.max_divergence()
+            if not div <= threshold:  # catches NaN too
+                self._fail("divergence", f"max |div u| {div:.3g} 1/s exceeds the threshold "
+                                         f"{threshold:.3g} 1/s", where=self._where_divergence())
+        if self.guard.keep_last_good:
+            self._keep_last_good()
+
+    def _where_fastest(self) -> str:
+        g = self.grid
+        best = max(range(3), key=lambda c: float(np.max(np.abs(g.interior(self.fluid.velocity[c])))))
+        a = np.abs(g.interior(self.fluid.velocity[best]))
+        i, j, k = np.unravel_index(int(np.argmax(a)), a.shape)
+        return f"{'uvw'[best]} = {float(g.interior(self.fluid.velocity[best])[i, j, k]):.3g} m/s, cell ({i}, {j}, {k})"
+
+    def _where_divergence(self) -> str:
+        g = self.grid
+        out = np.empty(g.cells)
+        ops.divergence(*self.fluid.velocity, *(1.0 / hi for hi in g.spacing), 1.0, out, -1)
+        a = np.where(np.isfinite(out), np.abs(out), np.inf)
+        i, j, k = np.unravel_index(int(np.argmax(a)), a.shape)
+        return f"cell ({i}, {j}, {k})"
 
     def _where_nonfinite(self) -> str:
         for name, comp in zip("uvw", self.fluid.velocity):
             bad = np.argwhere(~np.isfinite(self.grid.interior(comp)))
             if bad.size:
                 i, j, k = bad[0]
-                return f"{name} at cell ({i}, {j}, {k})"
+                where = f"{name} at cell ({i}, {j}, {k}) ({len(bad)} of {comp[1:-1, 1:-1, 1:-1].size} cells)"
+                good = self._last_good  # the pressure solve spreads a NaN: say where |u| peaked before
+                if good is not None:
+                    g = self.grid
+                    c = max(range(3), key=lambda c: float(np.max(np.abs(g.interior(good[f"fluid/{'uvw'[c]}"])))))
+                    a = np.abs(g.interior(good[f"fluid/{'uvw'[c]}"]))
+                    p = np.unravel_index(int(np.argmax(a)), a.shape)
+                    where += (f"; the step before, the largest speed was {'uvw'[c]} = {a[p]:.3g} m/s "
+                              f"at cell {tuple(int(x) for x in p)}")
+                return where
         return "unknown"
 
     def _fail(self, quantity: str, message: str, where: str = "") -> None:
         where = f" at {where}" if where else ""
-        raise InstabilityError(f"unstable: {message}{where}, step {self.step_count}, "
-                               f"t = {self.time:.6g} s ({quantity})")
+        text = f"unstable: {message}{where}, step {self.step_count}, t = {self.time:.6g} s ({quantity})"
+        good = self._last_good
+        if good is not None and self.failure_checkpoint is not None:
+            from ibmflow.output.checkpoint import write_checkpoint
+
+            write_checkpoint(self.failure_checkpoint, good, {"reason": text})
+            text += f"; last good state (step {int(good['step'])}) saved to {self.failure_checkpoint}"
+        exc = InstabilityError(text)
+        exc.quantity, exc.step, exc.last_good = quantity, self.step_count, good
+        raise exc
 
     # --- results -----------------------------------------------------------------------------
     def diagnostics(self) -> dict:
-        out = {"max_divergence": self.fluid.max_divergence(),
-               "kinetic_energy": self.fluid.kinetic_energy(),
-               "mean_pressure_gradient": self.mean_pressure_gradient}
+        out: dict = {}
+        if self.fluid is not None:
+            out.update({"max_divergence": self.fluid.max_divergence(),
+                        "kinetic_energy": self.fluid.kinetic_energy(),
+                        "mean_pressure_gradient": self.mean_pressure_gradient})
+        if self.particles is not None:
+            st = self.particles
+            out["particles"] = {"count": len(st), "mean_velocity": st.velocity.mean(axis=0),
+                                "mean_angular_velocity": st.angular_velocity.mean(axis=0)}
+            if self.forcing is not None:
+                out["particles"]["hydro_force"] = self.forcing.hydro_force
+                out["particles"]["hydro_torque"] = self.forcing.hydro_torque
+            if self.dem is not None:
+                out["particles"]["dem_substeps"] = int(getattr(self.dem, "substeps", 0))
         ref = getattr(self.scene, "reference", None)
         if ref is not None:
             out["reference"] = {"kind": ref.kind,
@@ -256,9 +451,9 @@ def progress_printer(stream=None) -> Callable[[Simulation], None]:
         if t.end:
             frac = max(frac, sim.time / t.end)
         eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        div = f"div {sim.fluid.max_divergence():.2e}  " if sim.fluid is not None else ""
         line = (f"step {sim.step_count:7d}  t {sim.time:.4e} s  dt {sim.dt:.3e} s  "
-                f"div {sim.fluid.max_divergence():.2e}  cfl {getattr(sim, 'last_cfl', 0):.3f}  "
-                f"ETA {eta:6.1f} s")
+                f"{div}cfl {getattr(sim, 'last_cfl', 0):.3f}  ETA {eta:6.1f} s")
         stream.write(("\r" + line) if tty else (line + "\n"))
         stream.flush()
 
@@ -266,12 +461,23 @@ def progress_printer(stream=None) -> Callable[[Simulation], None]:
 
 
 def run_scene(scene: BaseScene, threads: int | None = None, progress_every: int | None = None,
-              stream=None) -> tuple[Simulation, dict]:
+              stream=None, out_dir=None, rerun: str | None = None,
+              restart=None) -> tuple[Simulation, dict]:
+    """Run a scene with the outputs its ``output`` section asks for (written under ``out_dir``);
+    ``rerun`` overrides the Rerun target, ``restart`` is a checkpoint to continue from."""
+    from ibmflow.output.wiring import install_outputs
+
     sim = Simulation(scene, threads)
     every = scene.output.progress.every if progress_every is None else progress_every
     if every:
         sim.add_callback(progress_printer(stream), every, "progress")
-    summary = sim.run()
+    outputs = install_outputs(sim, scene.output, out_dir, rerun=rerun, restart=restart)
+    ok = False
+    try:
+        summary = sim.run()
+        ok = True
+    finally:
+        outputs.close(sim, ok)
     if every and (stream or sys.stderr).isatty():
         (stream or sys.stderr).write("\n")
     return sim, summary

@@ -149,9 +149,32 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
                                            f"{scene.driving.axis} has walls"))
         if scene.fluid is None:
             errors.append(("driving", "driving needs a fluid section"))
+    particles = getattr(scene, "particles", None)
+    forcing = getattr(scene, "forcing", None)
+    interactions = getattr(scene, "interactions", [])
+    if interactions and particles is None:
+        errors.append(("interactions", "interactions need a particles section"))
     if scene.fluid is None:
-        errors.append(("fluid", "this scene needs a fluid section"))
+        if particles is None:
+            errors.append(("fluid", "a scene needs a fluid section, or particles for a dry DEM run"))
+        if forcing is not None:
+            errors.append(("forcing", "an immersed-boundary scheme needs a fluid section"))
+        if scene.time.dt == "auto" and scene.time.dt_max is None:
+            errors.append(("time.dt", "a dry DEM run needs a fixed dt (or dt_max); the DEM "
+                                      "sub-steps it by the contact time"))
     else:
+        if particles is not None and forcing is None:
+            errors.append(("forcing", "particles in a fluid need an immersed-boundary scheme: "
+                                      "forcing.kind one of " + ", ".join(REGISTRIES["forcing"].names())))
+        if particles is not None:
+            try:
+                from ibmflow.config.particles import build_particles
+
+                build_particles(particles, dom.lengths, dom.periodic)
+            except ValueError as exc:
+                errors.append(("particles", str(exc)))
+        if forcing is not None and particles is not None and not errors:
+            errors += REGISTRIES["forcing"].get(forcing.kind).check(forcing, scene)
         grid = Grid(dom.n, dom.lengths, dom.periodic)
         limit = viscous_dt_limit(grid, scene.fluid.nu)
         t = scene.time

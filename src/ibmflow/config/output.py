@@ -1,17 +1,158 @@
-"""The ``output`` section: what a run writes and shows while it runs."""
+"""The ``output`` section: what a run writes and shows while it runs.
+
+Every sub-section is optional; one that is absent costs nothing and imports nothing (rerun and
+matplotlib are imported only when ``rerun`` or ``plot`` is present). A writer runs on a schedule:
+``every: N`` (steps) or ``interval: T`` (seconds of simulated time, due at the first step that
+crosses a multiple of T). Guards are always on; ``guard`` only tunes them.
+"""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from ibmflow.config.base import Model
+from ibmflow.config.base import Model, Time
+
+Steps = Annotated[int, Field(ge=1)]
+Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
+Axis = Literal["x", "y", "z"]
+
+# scalar time series a run can record (ibmflow.output.scalars computes them)
+Scalar = Literal["kinetic_energy", "max_divergence", "cfl", "dt", "mean_pressure_gradient",
+                 "bulk_velocity", "wall_shear_stress", "lift_force", "particle_kinetic_energy"]
+DEFAULT_SCALARS: tuple = ("kinetic_energy", "max_divergence", "cfl", "dt",
+                          "mean_pressure_gradient", "wall_shear_stress")
+
+
+class Scheduled(Model):
+    """A schedule: ``every`` N steps or every ``interval`` seconds of simulated time (not both)."""
+
+    every: Steps | None = Field(None, description="run every N steps")
+    interval: Annotated[Time, Field(gt=0)] | None = Field(
+        None, description="run at the first step past every multiple of this simulated time")
+
+    @model_validator(mode="after")
+    def _one_schedule(self):
+        if self.every is not None and self.interval is not None:
+            raise ValueError("give every (steps) or interval (simulated seconds), not both")
+        return self
+
+    @property
+    def steps(self) -> int | None:
+        """The step period, or None for a time-interval schedule."""
+        if self.interval is not None:
+            return None
+        return self.every if self.every is not None else self._default_every()
+
+    @classmethod
+    def _default_every(cls) -> int:
+        """The step period when neither every nor interval is given (per section)."""
+        return 100
 
 
 class Progress(Model):
     every: Annotated[int, Field(ge=0)] = Field(0, description="progress line every N steps (0: off)")
 
 
+class Diagnostics(Scheduled):
+    """Scalar time series written to ``timeseries.csv`` in the run folder (``ibmflow plot`` draws it)."""
+
+    every: Steps | None = Field(None, description="run every N steps (default 10)")
+    quantities: list[Scalar] = Field(list(DEFAULT_SCALARS), min_length=1)
+
+    @classmethod
+    def _default_every(cls) -> int:
+        return 10
+
+
+SliceField = Literal["speed", "u", "v", "w", "pressure", "solid_fraction"]
+
+
+class Slice(Model):
+    """A plane of a cell-centred field, normal to ``axis`` at ``position`` (fraction of the box)."""
+
+    field: SliceField = "speed"
+    axis: Axis = "z"
+    position: Fraction = 0.5
+    range: tuple[float, float] | None = Field(
+        None, description="colour-map limits (SI); default: the slice's min and max at each log")
+
+
+class Rerun(Scheduled):
+    """Stream to Rerun (extra ``viz``): particles, field slices as images, scalar time series.
+
+    ``target`` is a ``.rrd`` path (relative to the run folder), ``spawn`` (open a viewer) or
+    ``connect`` / ``connect=ADDR`` (a running viewer, default ``rerun+http://127.0.0.1:9876/proxy``);
+    ``ibmflow run --rerun`` overrides it.
+    """
+
+    every: Steps | None = Field(None, description="run every N steps (default 10)")
+    target: str = Field("recording.rrd", description=".rrd path, spawn, or connect[=ADDR]")
+    particles: Literal["points", "ellipsoids"] = "points"
+    slices: list[Slice] = Field(default_factory=lambda: [Slice()])
+    scalars: list[Scalar] = Field(list(DEFAULT_SCALARS))
+
+    @classmethod
+    def _default_every(cls) -> int:
+        return 10
+
+
+class Hdf5(Scheduled):
+    """HDF5 snapshots (one file per snapshot) and an XDMF sidecar ParaView opens."""
+
+    folder: str = Field("snapshots", description="folder inside the run folder")
+    fields: list[Literal["velocity", "pressure"]] = Field(["velocity", "pressure"], min_length=1)
+    particles: bool = Field(True, description="write particles (when the scene has any)")
+
+
+class Checkpoint(Scheduled):
+    """Full-state checkpoints for ``ibmflow run --restart``; written atomically."""
+
+    every: Steps | None = Field(None, description="run every N steps (default 1000)")
+    folder: str = Field("checkpoints", description="folder inside the run folder")
+    keep: Annotated[int, Field(ge=1)] = Field(2, description="how many recent checkpoints to keep")
+
+    @classmethod
+    def _default_every(cls) -> int:
+        return 1000
+
+
+class Guard(Model):
+    """Instability guards, checked after every step; a failure keeps the last good state."""
+
+    cfl: Annotated[float, Field(gt=0)] | None = Field(
+        None, description="largest advective CFL number (default: the RK3 bound sqrt(3))")
+    divergence: Annotated[float, Field(gt=0)] | Literal["auto"] | None = Field(
+        "auto", description="largest max|div u| in 1/s; auto: 1e-6 x sum(max|u_i|/h_i); null: off")
+    keep_last_good: bool = Field(
+        True, description="copy the state after each good step so a failure can checkpoint it")
+
+
+class ProfileFigure(Model):
+    """A line profile of a velocity component at the end of the run, against the scene's
+    reference solution when it has one (plane_couette, plane_poiseuille, square_duct, taylor_green)."""
+
+    kind: Literal["profile"] = "profile"
+    name: str = "profile"
+    component: Axis = "x"
+    along: Axis = "z"
+    through: tuple[Fraction, Fraction] = Field(
+        (0.5, 0.5), description="position on the other two axes (in xyz order), fractions of the box")
+    average: bool = Field(True, description="average over the periodic axes among the other two")
+
+
+class Plot(Model):
+    """Figures ``ibmflow plot DIR`` draws besides the time series (extra ``viz``)."""
+
+    figures: list[ProfileFigure] = []
+
+
 class Output(Model):
     progress: Progress = Progress()
+    diagnostics: Diagnostics | None = None
+    rerun: Rerun | None = None
+    hdf5: Hdf5 | None = None
+    checkpoint: Checkpoint | None = None
+    guard: Guard = Guard()
+    plot: Plot | None = None

@@ -12,7 +12,9 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BeforeValidator, Field, create_model, model_validator
 
-from ibmflow.config.base import Density, Length, Model, PressureGradient, Time, Velocity, Viscosity
+from ibmflow.config.base import (Acceleration, Density, Length, Model, PressureGradient, Time,
+                                 Velocity, Viscosity)
+from ibmflow.config.particles import ParticlesConfig
 from ibmflow.config.output import Output
 from ibmflow.registry import REGISTRIES
 
@@ -152,6 +154,13 @@ class TimeConfig(Model):
         return self
 
 
+class DemConfig(Model):
+    steps_per_contact: Annotated[int, Field(ge=8)] = Field(
+        32, description="DEM sub-steps per contact duration t_c = pi sqrt(m*/k_n)")
+    skin: Annotated[Length, Field(gt=0)] | None = Field(
+        None, description="neighbour-list skin (default: a tenth of the smallest diameter)")
+
+
 class BaseScene(Model):
     name: str = "scene"
     description: str = ""
@@ -159,14 +168,18 @@ class BaseScene(Model):
     fluid: Fluid | None = None
     driving: Driving = NoDriving()
     time: TimeConfig
+    gravity: tuple[Acceleration, Acceleration, Acceleration] = (0.0, 0.0, 0.0)
+    dem: DemConfig = DemConfig()
 
 
 def _union(registry: str, default: Any = ...) -> Any:
     models = REGISTRIES[registry].params_models()
     if not models:
         return None
-    u = models[0] if len(models) == 1 else Union[tuple(models)]
-    return Annotated[u, Field(discriminator="kind"), BeforeValidator(_kind_shorthand)]
+    if len(models) == 1:
+        return Annotated[models[0], BeforeValidator(_kind_shorthand)]
+    return Annotated[Union[tuple(models)], Field(discriminator="kind"),
+                     BeforeValidator(_kind_shorthand)]
 
 
 @functools.lru_cache(maxsize=None)
@@ -177,6 +190,14 @@ def _scene_model(key: tuple) -> type[BaseScene]:
     reference = _union("reference")
     fields["reference"] = (reference | None, None)
     fields["output"] = (Output, Output())
+    fields["particles"] = (ParticlesConfig | None, None)
+    forcing = _union("forcing")
+    if forcing is not None:
+        fields["forcing"] = (forcing | None, Field(None, description="immersed-boundary scheme"))
+    interaction = _union("interactions")
+    if interaction is not None:
+        fields["interactions"] = (list[interaction], Field(
+            [], description="particle interaction models (contacts, adhesion, lubrication)"))
     return create_model("Scene", __base__=BaseScene, **fields)
 
 

@@ -71,7 +71,10 @@ class FluidSolver:
                 self.helmholtz.append(SpectralSolver(kc, grid.cells, grid.spacing, workers,
                                                      line_solve=True))
         self.mean_pressure_gradient = drive.value if drive.kind == "pressure_gradient" else 0.0
-        self.stage_hooks: list = []  # callables(solver, stage, alpha_dt), run after each projection
+        # forcing hooks, callables(fields, stage, alpha_dt) that change the interior of fields:
+        # before the projection they act on the predicted velocity, after it on the new velocity
+        self.pre_projection_hooks: list = []
+        self.post_projection_hooks: list = []
 
     @property
     def velocity(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,6 +112,10 @@ class FluidSolver:
             if not explicit:
                 self._helmholtz(cn)
                 g.fill_velocity(self._star)
+            if self.pre_projection_hooks:
+                for hook in self.pre_projection_hooks:
+                    hook(self._star, stage, adt)
+                g.fill_velocity(self._star)
             total = ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs, comp)
             self.phi = self.poisson.solve(self._rhs)
             # the mean of grad(phi) along a periodic axis vanishes, so the projected flow rate is
@@ -120,8 +127,10 @@ class FluidSolver:
             ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
                         shift[0], shift[1], shift[2], self.u, self.v, self.w)
             g.fill_velocity(self.velocity)
-            for hook in self.stage_hooks:
-                hook(self, stage, adt)
+            if self.post_projection_hooks:
+                for hook in self.post_projection_hooks:
+                    hook(self.velocity, stage, adt)
+                g.fill_velocity(self.velocity)
         if self.drive.kind == "bulk_velocity":
             self.mean_pressure_gradient += shift_sum / dt
 

@@ -1,0 +1,169 @@
+"""Direct forcing with a regularised delta kernel (Uhlmann 2005; multi-direct forcing, Breugem 2012).
+
+Lagrangian markers cover each sphere at about one grid spacing apart (Uhlmann's N_L ~ pi/3 (12
+r^2/h^2 + 1)), optionally retracted inwards by ``retraction`` h (Breugem 2012: 0.3 h). Per RK stage
+and iteration: interpolate the predicted velocity to the markers with the kernel (seed eqs. 41–42),
+F = (U_d - U) / dt (44–45), spread F back to the grid (46) with the marker volume
+dV_l = pi h (12 r^2 + h^2) / (3 N_L). The kernel's discrete partition of unity makes the grid force
+equal to the marker force to round-off (momentum exchange).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numba as nb
+import numpy as np
+from numba import prange
+from pydantic import Field
+
+from ibmflow.config.base import Model
+from ibmflow.forcing.base import ForcingScheme
+from ibmflow.forcing.geometry import wrap_index
+from ibmflow.forcing.kernels import KERNELS, SUPPORT, weights_1d
+from ibmflow.registry import REGISTRIES
+
+_JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
+
+
+def sphere_markers(n: int) -> np.ndarray:
+    """n nearly uniform unit vectors (Fibonacci lattice, Gonzalez 2010)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5.0**0.5) * k
+    s = np.sqrt(1.0 - z * z)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+
+
+@nb.njit(**_JIT)
+def force_markers(u, v, w, members, position, velocity, omega, mk_start, mk_dir, mk_r, mk_dv,
+                  spacing, periodic, cells, kind, force, torque):
+    """One forcing pass over the markers of ``members``; writes the impulse per unit density."""
+    h3 = spacing[0] * spacing[1] * spacing[2]
+    for m in prange(members.shape[0]):
+        p = members[m]
+        ix = np.empty(4, dtype=np.int64)
+        iy = np.empty(4, dtype=np.int64)
+        iz = np.empty(4, dtype=np.int64)
+        wx = np.empty(4)
+        wy = np.empty(4)
+        wz = np.empty(4)
+        fs = np.zeros(3)
+        ts = np.zeros(3)
+        for l in range(mk_start[p], mk_start[p + 1]):
+            r = mk_r[l]
+            rx, ry, rz = r * mk_dir[l, 0], r * mk_dir[l, 1], r * mk_dir[l, 2]
+            X = position[p, 0] + rx
+            Y = position[p, 1] + ry
+            Z = position[p, 2] + rz
+            ud = (velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry,
+                  velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz,
+                  velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx)
+            scale = mk_dv[l] / h3
+            for c in range(3):
+                f = u if c == 0 else (v if c == 1 else w)
+                nx = weights_1d(X, spacing[0], 0.0 if c == 0 else -0.5, kind, ix, wx)
+                weights_1d(Y, spacing[1], 0.0 if c == 1 else -0.5, kind, iy, wy)
+                weights_1d(Z, spacing[2], 0.0 if c == 2 else -0.5, kind, iz, wz)
+                for a in range(nx):
+                    ix[a] = wrap_index(ix[a], cells[0], periodic[0],
+                                       cells[0] - (1 if (c == 0 and not periodic[0]) else 0))
+                    iy[a] = wrap_index(iy[a], cells[1], periodic[1],
+                                       cells[1] - (1 if (c == 1 and not periodic[1]) else 0))
+                    iz[a] = wrap_index(iz[a], cells[2], periodic[2],
+                                       cells[2] - (1 if (c == 2 and not periodic[2]) else 0))
+                U = 0.0
+                for a in range(nx):
+                    if ix[a] < 0:
+                        continue
+                    for b in range(nx):
+                        if iy[b] < 0:
+                            continue
+                        wab = wx[a] * wy[b]
+                        for e in range(nx):
+                            if iz[e] >= 0:
+                                U += wab * wz[e] * f[ix[a], iy[b], iz[e]]
+                dF = ud[c] - U  # dt * F_l (seed eq. 44)
+                for a in range(nx):
+                    if ix[a] < 0:
+                        continue
+                    for b in range(nx):
+                        if iy[b] < 0:
+                            continue
+                        wab = wx[a] * wy[b] * dF * scale
+                        for e in range(nx):
+                            if iz[e] >= 0:
+                                f[ix[a], iy[b], iz[e]] += wab * wz[e]
+                val = dF * mk_dv[l]
+                fs[c] += val
+                if c == 0:
+                    ts[1] += rz * val
+                    ts[2] -= ry * val
+                elif c == 1:
+                    ts[2] += rx * val
+                    ts[0] -= rz * val
+                else:
+                    ts[0] += ry * val
+                    ts[1] -= rx * val
+        for d in range(3):
+            force[p, d] = fs[d]
+            torque[p, d] = ts[d]
+
+
+@REGISTRIES["forcing"].register("direct_forcing")
+class DirectForcing(ForcingScheme):
+    stage = "pre_projection"
+    inside_fluid = True
+
+    class Params(Model):
+        kind: Literal["direct_forcing"] = "direct_forcing"
+        kernel: Literal["peskin4", "roma3"] = Field("roma3", description="regularised delta kernel")
+        retraction: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
+            0.3, description="inward marker retraction in grid spacings (Breugem 2012: 0.3)")
+        iterations: Annotated[int, Field(ge=1, le=20)] = Field(
+            2, description="multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
+        marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
+            1.0, description="marker spacing on the surface in grid spacings")
+
+    def __init__(self, params, grid, rho_f):
+        super().__init__(params, grid, rho_f)
+        self.margin = SUPPORT[params.kernel] // 2 + 2
+        self._radii = None
+
+    def update_geometry(self, state, origin, alpha, B) -> None:
+        if self._radii is not None and np.array_equal(self._radii, state.radius):
+            return
+        h = min(self.grid.spacing)
+        hm = self.params.marker_spacing * h
+        starts, dirs, rs, dvs = [0], [], [], []
+        for r in state.radius:
+            rm = r - self.params.retraction * h
+            n = max(6, int(round(np.pi / 3 * (12 * rm**2 / hm**2 + 1))))
+            dirs.append(sphere_markers(n))
+            rs.append(np.full(n, rm))
+            dvs.append(np.full(n, np.pi * h * (12 * rm**2 + h**2) / (3 * n)))
+            starts.append(starts[-1] + n)
+        self.mk_start = np.array(starts, dtype=np.int64)
+        self.mk_dir = np.concatenate(dirs) if dirs else np.zeros((0, 3))
+        self.mk_r = np.concatenate(rs) if rs else np.zeros(0)
+        self.mk_dv = np.concatenate(dvs) if dvs else np.zeros(0)
+        self._radii = state.radius.copy()
+
+    def apply(self, fields, state, adt, groups):
+        g = self.grid
+        n = len(state)
+        force = np.zeros((n, 3))
+        torque = np.zeros((n, 3))
+        fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
+        per = np.array(g.periodic)
+        cells = np.array(g.cells)
+        sp = np.array(g.spacing)
+        kind = KERNELS[self.params.kernel]
+        for _ in range(self.params.iterations):
+            for members in groups:
+                force_markers(*fields, members, state.position, state.velocity,
+                              state.angular_velocity, self.mk_start, self.mk_dir, self.mk_r,
+                              self.mk_dv, sp, per, cells, kind, fp, tp)
+                force[members] += fp[members]
+                torque[members] += tp[members]
+        return self.rho_f * force / adt, self.rho_f * torque / adt

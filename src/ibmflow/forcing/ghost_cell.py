@@ -1,0 +1,188 @@
+"""Ghost-cell immersed boundary (Tseng & Ferziger 2003; Luo et al. 2016), as a discrete forcing.
+
+Inside each sphere, nodes within ``band`` grid spacings of the surface are ghost nodes (several
+layers on the staggered grid, seed fig. 2-2). For a ghost node G the boundary point IB is its
+projection on the surface and the mirror point M = 2 IB - G lies in the fluid; phi_M is
+interpolated trilinearly from the surrounding nodes (47)–(51), where a node of that stencil that is
+itself inside the body is replaced by the boundary value (the reduced stencil of seed fig. 2-3),
+and phi_G = 2 phi_IB - phi_M (52). Deeper nodes take the rigid-body velocity. The values are imposed
+on the predicted velocity before the projection (Fadlun et al. 2000), and the impulse follows from
+the momentum balance of the forced fluid (see ibmflow.forcing.base).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numba as nb
+import numpy as np
+from pydantic import Field
+
+from ibmflow.config.base import Model
+from ibmflow.forcing.base import ForcingScheme
+from ibmflow.forcing.geometry import wrap_index
+from ibmflow.registry import REGISTRIES
+
+
+@nb.njit(cache=True, nogil=True)
+def _upper(c, a, cells, periodic):
+    return cells[a] - (1 if (c == a and not periodic[a]) else 0)
+
+
+@nb.njit(cache=True, nogil=True)
+def build_nodes(position, radius, origin, spacing, periodic, cells, B, band, count_only,
+                node, comp, part, rel, rib, sten, sw, sin):
+    """Classify box nodes; with count_only return the number of forced nodes, else fill arrays.
+
+    rib[n] is the boundary point relative to the centre (zero for interior nodes, whose sw is -1).
+    """
+    n = 0
+    x = np.empty(3)
+    idx = np.empty(3, dtype=np.int64)
+    s0 = np.empty(3, dtype=np.int64)
+    t = np.empty(3)
+    for p in range(position.shape[0]):
+        r = radius[p]
+        for c in range(3):
+            for i in range(B):
+                for j in range(B):
+                    for k in range(B):
+                        b = (i, j, k)
+                        ok = True
+                        for a in range(3):
+                            U = origin[p, c, a] + b[a]
+                            x[a] = (U + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
+                            idx[a] = wrap_index(U, cells[a], periodic[a], _upper(c, a, cells, periodic))
+                            if idx[a] < 0:
+                                ok = False
+                        d = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+                        if not ok or d >= r:
+                            continue
+                        if not count_only:
+                            for a in range(3):
+                                node[n, a] = idx[a]
+                                rel[n, a] = x[a]
+                            comp[n] = c
+                            part[n] = p
+                            depth = r - d
+                            if depth > band or d == 0.0:
+                                sw[n, 0] = -1.0  # interior node: rigid-body velocity
+                            else:
+                                for a in range(3):
+                                    rib[n, a] = x[a] * r / d
+                                # mirror point, absolute (unwrapped) coordinates
+                                m = 0
+                                for a in range(3):
+                                    xm = position[p, a] + x[a] * (r + depth) / d
+                                    s = xm / spacing[a] - (0.0 if c == a else -0.5)
+                                    s0[a] = int(np.floor(s))
+                                    t[a] = s - s0[a]
+                                for di in range(2):
+                                    for dj in range(2):
+                                        for dk in range(2):
+                                            o = (di, dj, dk)
+                                            wgt = 1.0
+                                            dd = 0.0
+                                            valid = True
+                                            for a in range(3):
+                                                Ua = s0[a] + o[a]
+                                                wgt *= t[a] if o[a] == 1 else 1.0 - t[a]
+                                                xa = (Ua + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
+                                                dd += xa * xa
+                                                ia = wrap_index(Ua, cells[a], periodic[a],
+                                                                _upper(c, a, cells, periodic))
+                                                if ia < 0:
+                                                    valid = False
+                                                    ia = 1
+                                                sten[n, m, a] = ia
+                                            sw[n, m] = wgt
+                                            # inside the body or outside the domain: boundary value
+                                            sin[n, m] = (np.sqrt(dd) < r) or not valid
+                                            m += 1
+                        n += 1
+    return n
+
+
+@nb.njit(cache=True, nogil=True)
+def impose(u, v, w, node, comp, part, rel, rib, sten, sw, sin, velocity, omega, dV, force, torque):
+    """Set ghost and interior values; accumulate the impulse given to the fluid per particle."""
+    nn = node.shape[0]
+    target = np.empty(nn)
+    for n in range(nn):
+        c = comp[n]
+        p = part[n]
+        f = u if c == 0 else (v if c == 1 else w)
+        x = rel[n] if sw[n, 0] < 0.0 else rib[n]
+        if c == 0:
+            ub = velocity[p, 0] + omega[p, 1] * x[2] - omega[p, 2] * x[1]
+        elif c == 1:
+            ub = velocity[p, 1] + omega[p, 2] * x[0] - omega[p, 0] * x[2]
+        else:
+            ub = velocity[p, 2] + omega[p, 0] * x[1] - omega[p, 1] * x[0]
+        if sw[n, 0] < 0.0:
+            target[n] = ub
+        else:
+            phim = 0.0
+            for m in range(8):
+                val = ub if sin[n, m] else f[sten[n, m, 0], sten[n, m, 1], sten[n, m, 2]]
+                phim += sw[n, m] * val
+            target[n] = 2.0 * ub - phim  # seed eq. 52
+    for n in range(nn):
+        c = comp[n]
+        p = part[n]
+        f = u if c == 0 else (v if c == 1 else w)
+        I, J, K = node[n, 0], node[n, 1], node[n, 2]
+        val = (target[n] - f[I, J, K]) * dV
+        f[I, J, K] = target[n]
+        force[p, c] += val
+        rx, ry, rz = rel[n, 0], rel[n, 1], rel[n, 2]
+        if c == 0:
+            torque[p, 1] += rz * val
+            torque[p, 2] -= ry * val
+        elif c == 1:
+            torque[p, 2] += rx * val
+            torque[p, 0] -= rz * val
+        else:
+            torque[p, 0] += ry * val
+            torque[p, 1] -= rx * val
+
+
+@REGISTRIES["forcing"].register("ghost_cell")
+class GhostCell(ForcingScheme):
+    stage = "pre_projection"
+    inside_fluid = True
+    margin = 3
+    # explicit sharp-interface coupling: refused for free particles lighter than this (see docs)
+    min_density_ratio = 1.2
+
+    class Params(Model):
+        kind: Literal["ghost_cell"] = "ghost_cell"
+        band: Annotated[float, Field(gt=0.5, le=4.0)] = Field(
+            1.8, description="depth of the ghost layer inside the body, in grid spacings")
+
+    def update_geometry(self, state, origin, alpha, B) -> None:
+        g = self.grid
+        args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
+                np.array(g.cells), B, self.params.band * max(g.spacing))
+        z3i, z1i, z3, z8 = (np.zeros((0, 3), np.int64), np.zeros(0, np.int64), np.zeros((0, 3)),
+                            np.zeros((0, 8)))
+        n = build_nodes(*args, True, z3i, z1i, z1i, z3, z3, np.zeros((0, 8, 3), np.int64), z8,
+                        np.zeros((0, 8), np.bool_))
+        self.node = np.zeros((n, 3), np.int64)
+        self.comp = np.zeros(n, np.int64)
+        self.part = np.zeros(n, np.int64)
+        self.rel = np.zeros((n, 3))
+        self.rib = np.zeros((n, 3))
+        self.sten = np.zeros((n, 8, 3), np.int64)
+        self.sw = np.zeros((n, 8))
+        self.sin = np.zeros((n, 8), np.bool_)
+        build_nodes(*args, False, self.node, self.comp, self.part, self.rel, self.rib, self.sten,
+                    self.sw, self.sin)
+
+    def apply(self, fields, state, adt, groups):
+        n = len(state)
+        force = np.zeros((n, 3))
+        torque = np.zeros((n, 3))
+        impose(*fields, self.node, self.comp, self.part, self.rel, self.rib, self.sten, self.sw,
+               self.sin, state.velocity, state.angular_velocity, self.grid.cell_volume, force, torque)
+        return self.rho_f * force / adt, self.rho_f * torque / adt

@@ -1,0 +1,111 @@
+"""Volume-fraction immersed boundary (Kajishima et al. 2001; the seed's method, eqs. 59–71).
+
+Each node carries the solid volume fraction alpha of its control volume; after the projection the
+composite velocity is relaxed to U = (1 - alpha) u_f + alpha u_s (59), u_s = u_p + omega x r (60),
+i.e. the forcing f = alpha (u_s - U_hat) / dt (63) is added after the projection (68). The particle
+moves by the volume integral of that forcing (70)–(71). No interpolation kernel is needed.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numba as nb
+import numpy as np
+from numba import prange
+
+from ibmflow.config.base import Model
+from ibmflow.forcing.base import ForcingScheme
+from ibmflow.forcing.geometry import wrap_index
+from ibmflow.registry import REGISTRIES
+
+_JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
+
+
+@nb.njit(**_JIT)
+def relax_to_solid(u, v, w, members, position, velocity, omega, origin, spacing, periodic, cells,
+                   B, alpha, force, torque):
+    """U <- U + alpha (u_s - U) on every box node of the particles in ``members``.
+
+    Writes sum alpha (u_s - U) dV and sum r x alpha (u_s - U) dV (per unit density, times dt).
+    """
+    dV = spacing[0] * spacing[1] * spacing[2]
+    for m in prange(members.shape[0]):
+        p = members[m]
+        fs = np.zeros(3)
+        ts = np.zeros(3)
+        for c in range(3):
+            f = u if c == 0 else (v if c == 1 else w)
+            for i in range(B):
+                I = wrap_index(origin[p, c, 0] + i, cells[0], periodic[0],
+                               cells[0] - (1 if (c == 0 and not periodic[0]) else 0))
+                if I < 0:
+                    continue
+                rx = (origin[p, c, 0] + i + (0.0 if c == 0 else -0.5)) * spacing[0] - position[p, 0]
+                for j in range(B):
+                    J = wrap_index(origin[p, c, 1] + j, cells[1], periodic[1],
+                                   cells[1] - (1 if (c == 1 and not periodic[1]) else 0))
+                    if J < 0:
+                        continue
+                    ry = (origin[p, c, 1] + j + (0.0 if c == 1 else -0.5)) * spacing[1] - position[p, 1]
+                    for k in range(B):
+                        a = alpha[p, c, i, j, k]
+                        if a == 0.0:
+                            continue
+                        K = wrap_index(origin[p, c, 2] + k, cells[2], periodic[2],
+                                       cells[2] - (1 if (c == 2 and not periodic[2]) else 0))
+                        if K < 0:
+                            continue
+                        rz = (origin[p, c, 2] + k + (0.0 if c == 2 else -0.5)) * spacing[2] - position[p, 2]
+                        # rigid-body velocity component c at the node: u_p + omega x r
+                        if c == 0:
+                            us = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
+                        elif c == 1:
+                            us = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
+                        else:
+                            us = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+                        df = a * (us - f[I, J, K])
+                        f[I, J, K] += df
+                        val = df * dV
+                        fs[c] += val
+                        if c == 0:
+                            ts[1] += rz * val
+                            ts[2] -= ry * val
+                        elif c == 1:
+                            ts[2] += rx * val
+                            ts[0] -= rz * val
+                        else:
+                            ts[0] += ry * val
+                            ts[1] -= rx * val
+        for d in range(3):
+            force[p, d] = fs[d]
+            torque[p, d] = ts[d]
+
+
+@REGISTRIES["forcing"].register("volume_fraction")
+class VolumeFraction(ForcingScheme):
+    stage = "post_projection"
+    inside_fluid = False  # seed eqs. 70–71: the impulse is the volume integral of the forcing
+    margin = 2
+
+    class Params(Model):
+        kind: Literal["volume_fraction"] = "volume_fraction"
+
+    def update_geometry(self, state, origin, alpha, B) -> None:
+        self.origin, self.alpha, self.B = origin, alpha, B
+
+    def apply(self, fields, state, adt, groups):
+        g = self.grid
+        n = len(state)
+        force = np.zeros((n, 3))
+        torque = np.zeros((n, 3))
+        fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
+        per = np.array(g.periodic)
+        cells = np.array(g.cells)
+        sp = np.array(g.spacing)
+        for members in groups:
+            relax_to_solid(*fields, members, state.position, state.velocity, state.angular_velocity,
+                           self.origin, sp, per, cells, self.B, self.alpha, fp, tp)
+            force[members] = fp[members]
+            torque[members] = tp[members]
+        return self.rho_f * force / adt, self.rho_f * torque / adt

@@ -1,0 +1,81 @@
+"""HDF5 snapshots: one file per snapshot (written atomically) and the XDMF sidecar.
+
+``folder/snap_<step>.h5`` holds, in SI units, ``velocity`` (nz, ny, nx, 3): the velocity
+interpolated to cell centres; ``pressure`` (nz, ny, nx): the dynamic pressure in Pa at cell
+centres; and, with particles, ``particles/{position, radius, velocity, angular_velocity}``.
+The arrays are stored z-slowest (the transpose of the solver's (x, y, z) order) because that is
+the order XDMF's ``3DCoRectMesh`` reads. Attributes: step, time, cells, lengths.
+``folder/snapshots.xdmf`` lists every snapshot in one temporal collection.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ibmflow.output.atomic import atomic_path
+from ibmflow.output.particles import particle_state
+from ibmflow.output.xdmf import SnapshotEntry, write_xdmf
+
+_NAME = re.compile(r"^snap_(\d{9})\.h5$")
+
+
+class Hdf5Writer:
+    def __init__(self, folder: Path, fields, particles: bool, sim):
+        self.folder = Path(folder)
+        self.fields = tuple(fields)
+        self.particles = particles
+        self.cells, self.spacing = sim.grid.cells, sim.grid.spacing
+        self.xdmf = self.folder / "snapshots.xdmf"
+        self.entries: list[SnapshotEntry] = self._existing(sim.step_count)
+
+    def _existing(self, step: int) -> list[SnapshotEntry]:
+        """Snapshots an interrupted run left (a restart keeps those up to its step)."""
+        import h5py
+
+        found = []
+        if self.folder.is_dir() and step > 0:
+            for p in sorted(self.folder.iterdir()):
+                m = _NAME.match(p.name)
+                if not m:
+                    continue
+                if int(m.group(1)) > step:
+                    p.unlink()
+                    continue
+                with h5py.File(p, "r") as f:
+                    n = len(f["particles/radius"]) if "particles" in f else 0
+                    found.append(SnapshotEntry(int(f.attrs["step"]), float(f.attrs["time"]), p.name,
+                                               tuple(k for k in ("velocity", "pressure") if k in f), n))
+        return found
+
+    def __call__(self, sim) -> None:
+        import h5py
+
+        if self.entries and self.entries[-1].step == sim.step_count:
+            return
+        name = f"snap_{sim.step_count:09d}.h5"
+        p = particle_state(sim) if self.particles else None
+        with atomic_path(self.folder / name) as tmp:
+            with h5py.File(tmp, "w") as f:
+                f.attrs.update({"step": sim.step_count, "time": sim.time, "cells": sim.grid.cells,
+                                "lengths": sim.grid.lengths})
+                if "velocity" in self.fields:
+                    u = sim.fluid.cell_centred_velocity()  # (3, nx, ny, nz)
+                    f.create_dataset("velocity", data=np.ascontiguousarray(u.transpose(3, 2, 1, 0)))
+                    f["velocity"].attrs["units"] = "m/s"
+                if "pressure" in self.fields:
+                    pr = sim.fluid.phi * sim.rho
+                    f.create_dataset("pressure", data=np.ascontiguousarray(pr.transpose(2, 1, 0)))
+                    f["pressure"].attrs["units"] = "Pa"
+                if p is not None:
+                    g = f.create_group("particles")
+                    for k in ("position", "radius", "velocity", "angular_velocity"):
+                        g.create_dataset(k, data=getattr(p, k))
+        self.entries.append(SnapshotEntry(sim.step_count, sim.time, name, self.fields,
+                                          0 if p is None else len(p.radius)))
+        write_xdmf(self.xdmf, self.entries, self.cells, self.spacing)
+
+    def close(self, sim, ok: bool) -> None:
+        pass

@@ -1,0 +1,102 @@
+"""Stream a run to Rerun (rerun-sdk 0.41, extra ``viz``): particles, field slices, time series.
+
+Entities: ``domain`` (static box), ``particles`` (points or ellipsoids with their radii, coloured
+by speed), ``slices/<field>_<axis><percent>`` (a colour-mapped image of a plane of a field),
+``diagnostics/<name>`` (scalar time series). Timelines: ``step`` (sequence) and ``sim_time``
+(duration, in seconds; Rerun keeps nanoseconds). A ``.rrd`` file is recorded under a temporary
+name and renamed when the run ends, so the file is either complete or absent.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from ibmflow.output.colormap import colorize
+from ibmflow.output.particles import particle_state
+from ibmflow.output.slices import field_plane, plane_image
+
+DEFAULT_CONNECT = "rerun+http://127.0.0.1:9876/proxy"
+
+
+def parse_target(target: str) -> tuple[str, str | None]:
+    """``spawn`` -> ('spawn', None); ``connect[=ADDR]`` -> ('connect', ADDR); else ('file', path)."""
+    if target == "spawn":
+        return "spawn", None
+    if target == "connect" or target.startswith("connect="):
+        addr = target.partition("=")[2] or DEFAULT_CONNECT
+        return "connect", addr
+    return "file", target
+
+
+class RerunStream:
+    def __init__(self, sim, cfg, target: str, out_dir: Path | None, cache, recording_id: str):
+        import rerun as rr
+
+        self.rr = rr
+        self.cfg = cfg
+        self.cache = cache
+        self.rec = rr.RecordingStream("ibmflow", recording_id=recording_id)
+        kind, arg = parse_target(target)
+        self.final_path: Path | None = None
+        self.tmp_path: Path | None = None
+        if kind == "spawn":
+            self.rec.spawn()
+        elif kind == "connect":
+            self.rec.connect_grpc(arg)
+        else:
+            p = Path(arg)
+            if not p.is_absolute() and out_dir is not None:
+                p = Path(out_dir) / p
+            p.parent.mkdir(parents=True, exist_ok=True)
+            self.final_path = p
+            self.tmp_path = p.with_name(f".{p.name}.{uuid.uuid4().hex[:8]}.partial")
+            self.rec.save(self.tmp_path)
+        self._log_static(sim)
+        self.last_step = -1
+
+    def _log_static(self, sim) -> None:
+        rr, rec = self.rr, self.rec
+        L = np.array(sim.grid.lengths)
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("domain", rr.Boxes3D(centers=[L / 2], half_sizes=[L / 2]), static=True)
+        for name in self.cfg.scalars:
+            rec.log(f"diagnostics/{name}", rr.SeriesLines(names=name), static=True)
+
+    def __call__(self, sim) -> None:
+        if sim.step_count == self.last_step:
+            return
+        rr, rec = self.rr, self.rec
+        rec.set_time("step", sequence=sim.step_count)
+        rec.set_time("sim_time", duration=sim.time)
+        for name, value in self.cache.get(sim, self.cfg.scalars).items():
+            if value is not None:
+                rec.log(f"diagnostics/{name}", rr.Scalars(value))
+        p = particle_state(sim)
+        if p is not None:
+            colours = colorize(np.linalg.norm(p.velocity, axis=1))
+            if self.cfg.particles == "ellipsoids":
+                rec.log("particles", rr.Ellipsoids3D(centers=p.position,
+                                                     half_sizes=np.repeat(p.radius[:, None], 3, 1),
+                                                     colors=colours, fill_mode="solid"))
+            else:
+                rec.log("particles", rr.Points3D(p.position, radii=p.radius, colors=colours))
+        for s in self.cfg.slices:
+            plane = field_plane(sim, s.field, "xyz".index(s.axis), s.position)
+            if plane is None:
+                continue
+            lo, hi = s.range if s.range is not None else (None, None)
+            img = colorize(plane_image(plane), lo, hi)
+            rec.log(f"slices/{s.field}_{s.axis}{round(100 * s.position)}", rr.Image(img))
+        self.last_step = sim.step_count
+
+    def close(self, sim, ok: bool) -> None:
+        if ok:
+            self(sim)
+        self.rec.flush()
+        self.rec.disconnect()
+        if self.tmp_path is not None and self.tmp_path.exists():
+            os.replace(self.tmp_path, self.final_path)

@@ -1,0 +1,109 @@
+"""Scalar diagnostics a run records as time series (``output.diagnostics``, ``output.rerun``).
+
+Each function takes the simulation and returns a float, or None where the quantity does not
+apply (no walls, no particles). SI units; the table ``UNITS`` names them.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ibmflow.output.particles import particle_state
+
+UNITS = {"kinetic_energy": "m^2/s^2", "max_divergence": "1/s", "cfl": "1", "dt": "s",
+         "mean_pressure_gradient": "Pa/m", "bulk_velocity": "m/s", "wall_shear_stress": "Pa",
+         "lift_force": "N", "particle_kinetic_energy": "J"}
+
+
+def _flow_axis(sim) -> int:
+    d = sim.scene.driving
+    return "xyz".index(d.axis) if d.kind != "none" else 0
+
+
+def bulk_velocity(sim) -> float:
+    """Mean velocity along the driving axis (x without driving)."""
+    a = _flow_axis(sim)
+    return float(np.mean(sim.grid.interior(sim.fluid.velocity[a])))
+
+
+def wall_shear_stress(sim) -> float | None:
+    """Mean magnitude of the wall shear stress over every wall, tau = mu |du_t/dn|.
+
+    With the reflected ghost u_g = 2 u_w - u_1 the wall gradient is (u_1 - u_g) / h = 2 (u_1 - u_w) / h.
+    """
+    g = sim.grid
+    mu = sim.scene.fluid.viscosity
+    total, count = 0.0, 0
+    for a in range(3):
+        if g.periodic[a]:
+            continue
+        h = g.spacing[a]
+        for side, first in ((0, 1), (1, g.cells[a])):
+            t2 = 0.0
+            for c in range(3):
+                if c == a:
+                    continue
+                comp = sim.fluid.velocity[c]
+                sl = [slice(1, -1)] * 3
+                sl[a] = first
+                lo = list(sl)  # average face values to the cell centres of the wall layer
+                lo[c] = slice(0, -2)
+                inner = 0.5 * (comp[tuple(sl)] + comp[tuple(lo)])
+                t2 = t2 + (2.0 * (inner - g.wall_velocity[a, side, c]) / h) ** 2
+            total += float(np.sum(mu * np.sqrt(t2)))
+            count += int(np.size(t2))
+    return total / count if count else None
+
+
+def lift_force(sim) -> float | None:
+    """Total hydrodynamic force on the particles along the first wall-normal axis (else y).
+
+    Needs ``sim.forcing.hydrodynamic_force()`` returning an (N, 3) array in N.
+    """
+    forcing = getattr(sim, "forcing", None)
+    fn = getattr(forcing, "hydrodynamic_force", None)
+    if fn is None:
+        return None
+    walls = [a for a in range(3) if not sim.grid.periodic[a]]
+    axis = walls[0] if walls else 1
+    return float(np.sum(np.asarray(fn())[:, axis]))
+
+
+def particle_kinetic_energy(sim) -> float | None:
+    p = particle_state(sim)
+    if p is None:
+        return None
+    return float(0.5 * np.sum(p.mass * np.sum(p.velocity**2, axis=1))
+                 + 0.5 * np.sum(p.inertia * np.sum(p.angular_velocity**2, axis=1)))
+
+
+SCALARS: dict[str, Callable] = {
+    "kinetic_energy": lambda sim: sim.fluid.kinetic_energy(),
+    "max_divergence": lambda sim: sim.fluid.max_divergence(),
+    "cfl": lambda sim: sim.last_cfl,
+    "dt": lambda sim: sim.dt,
+    "mean_pressure_gradient": lambda sim: sim.mean_pressure_gradient,
+    "bulk_velocity": bulk_velocity,
+    "wall_shear_stress": wall_shear_stress,
+    "lift_force": lift_force,
+    "particle_kinetic_energy": particle_kinetic_energy,
+}
+
+
+class ScalarCache:
+    """Computes each requested scalar once per step, shared by the writers that want it."""
+
+    def __init__(self):
+        self._step = -1
+        self._values: dict[str, float | None] = {}
+
+    def get(self, sim, names) -> dict[str, float | None]:
+        if sim.step_count != self._step:
+            self._step, self._values = sim.step_count, {}
+        for n in names:
+            if n not in self._values:
+                v = SCALARS[n](sim)
+                self._values[n] = None if v is None else float(v)
+        return {n: self._values[n] for n in names}

@@ -1,0 +1,95 @@
+"""Install the writers a scene's ``output`` section asks for as scheduled callbacks.
+
+Nothing is imported for a section that is absent: rerun only with ``rerun`` (or ``--rerun``),
+matplotlib only for ``ibmflow plot``. A restart loads its checkpoint before the writers start, so
+they pick up the files the interrupted run left (time series rows, snapshots) up to its step.
+"""
+
+from __future__ import annotations
+
+import json
+import uuid
+from pathlib import Path
+
+from ibmflow.output.schedule import Scheduled
+
+
+class Outputs:
+    """The installed writers; ``close`` finishes them (final rows, final checkpoint, rename)."""
+
+    def __init__(self):
+        self.writers: list = []
+        self.finishers: list = []
+
+    def close(self, sim, ok: bool) -> None:
+        errors = []
+        for w in self.writers:
+            try:
+                w.close(sim, ok)
+            except Exception as exc:  # close every writer even if one fails
+                errors.append(exc)
+        if ok:
+            for f in self.finishers:
+                f(sim)
+        if errors:
+            raise errors[0]
+
+
+def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=None) -> Outputs:
+    outputs = Outputs()
+    out = Path(out_dir) if out_dir is not None else Path("runs") / sim.scene.name
+    run_id = uuid.uuid4().hex
+    if restart is not None:
+        from ibmflow.output.checkpoint import read_checkpoint
+
+        state, meta = read_checkpoint(restart)
+        sim.load_state_dict(state)
+        run_id = str(meta.get("run_id", run_id))
+    if out_dir is not None:
+        folder = cfg.checkpoint.folder if cfg.checkpoint is not None else "checkpoints"
+        sim.failure_checkpoint = out / folder / "last_good.h5"
+    if cfg.diagnostics is None and cfg.rerun is None and rerun is None and cfg.hdf5 is None \
+            and cfg.checkpoint is None and cfg.plot is None:
+        return outputs
+
+    from ibmflow.output.scalars import ScalarCache
+
+    cache = ScalarCache()
+
+    def add(section, writer, name):
+        outputs.writers.append(writer)
+        sim.add_callback(Scheduled(section, writer, name), 1, name)
+
+    if cfg.diagnostics is not None:
+        from ibmflow.output.timeseries import TimeSeriesWriter
+
+        series = TimeSeriesWriter(out / "timeseries.csv", cfg.diagnostics.quantities, cache,
+                                  sim.step_count)
+        if sim.step_count == 0:
+            series(sim)  # the initial state
+        add(cfg.diagnostics, series, "diagnostics")
+    if cfg.hdf5 is not None:
+        from ibmflow.output.hdf5 import Hdf5Writer
+
+        add(cfg.hdf5, Hdf5Writer(out / cfg.hdf5.folder, cfg.hdf5.fields, cfg.hdf5.particles, sim),
+            "hdf5")
+    if cfg.rerun is not None or rerun is not None:
+        from ibmflow.config.output import Rerun
+        from ibmflow.output.rerun_stream import RerunStream
+
+        section = cfg.rerun or Rerun()
+        target = rerun or section.target
+        add(section, RerunStream(sim, section, target, out, cache, run_id), "rerun")
+    if cfg.checkpoint is not None:
+        from ibmflow import __version__
+        from ibmflow.output.checkpoint import CheckpointWriter
+
+        meta = {"scene": json.dumps(sim.scene.model_dump(mode="json")), "version": __version__,
+                "run_id": run_id, "threads": sim.threads}
+        add(cfg.checkpoint, CheckpointWriter(out / cfg.checkpoint.folder, cfg.checkpoint.keep, meta),
+            "checkpoint")
+    if cfg.plot is not None and cfg.plot.figures:
+        from ibmflow.output.profiles import write_profiles
+
+        outputs.finishers.append(lambda s: write_profiles(s, cfg.plot.figures, out / "profiles"))
+    return outputs
