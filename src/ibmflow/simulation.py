@@ -242,21 +242,24 @@ class Simulation:
         self.steady_rate = change * t_visc / scale if scale > 0 else 0.0
 
     # --- state (checkpoints, restart, last good state) -----------------------------------------
-    STATEFUL = ("particles", "dem", "forcing", "motion")  # optional parts with state_dict()
-
     def _state_views(self) -> dict:
-        """The state as live arrays (no copies): everything a bitwise restart needs."""
-        f = self.fluid
+        """The state as live arrays where possible: everything a bitwise restart needs (fields,
+        time-stepper state, particles, contact history, coupling, RNG, step and time)."""
         d = {"step": np.int64(self.step_count), "time": np.float64(self.time),
              "dt": np.float64(self.dt), "steady_rate": np.float64(self.steady_rate),
-             "last_cfl": np.float64(self.last_cfl),
-             "fluid/u": f.u, "fluid/v": f.v, "fluid/w": f.w, "fluid/phi": f.phi,
-             "fluid/hold_u": f._hold[0], "fluid/hold_v": f._hold[1], "fluid/hold_w": f._hold[2],
-             "fluid/mean_pressure_gradient": np.float64(f.mean_pressure_gradient)}
-        for name in self.STATEFUL:
-            part = getattr(self, name, None)
-            if part is not None and hasattr(part, "state_dict"):
-                d.update({f"{name}/{k}": v for k, v in part.state_dict().items()})
+             "last_cfl": np.float64(self.last_cfl)}
+        f = self.fluid
+        if f is not None:
+            d.update({"fluid/u": f.u, "fluid/v": f.v, "fluid/w": f.w, "fluid/phi": f.phi,
+                      "fluid/hold_u": f._hold[0], "fluid/hold_v": f._hold[1],
+                      "fluid/hold_w": f._hold[2],
+                      "fluid/mean_pressure_gradient": np.float64(f.mean_pressure_gradient)})
+        if self.dem is not None:  # the DEM's state includes the particles
+            d.update({f"dem/{k}": v for k, v in self.dem.state_dict().items()})
+        elif self.particles is not None:
+            d.update({f"particles/{k}": v for k, v in self.particles.state_dict().items()})
+        if self.forcing is not None:
+            d.update({f"forcing/{k}": v for k, v in self.forcing.state_dict().items()})
         rng = getattr(self, "rng", None)
         if isinstance(rng, np.random.Generator):
             import json
@@ -269,28 +272,42 @@ class Simulation:
         return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._state_views().items()}
 
     def load_state_dict(self, d: dict) -> None:
+        parts = {k.partition("/")[0] for k in d if "/" in k}
+        mine = {k.partition("/")[0] for k in self._state_views() if "/" in k}
+        if parts != mine:
+            raise ValueError(f"checkpoint and scene disagree: the checkpoint holds "
+                             f"{', '.join(sorted(parts)) or 'no parts'}, this scene "
+                             f"{', '.join(sorted(mine)) or 'no parts'}")
+
+        def sub(name):
+            return {k[len(name) + 1:]: v for k, v in d.items() if k.startswith(name + "/")}
+
         f = self.fluid
-        for key, arr in (("fluid/u", f.u), ("fluid/v", f.v), ("fluid/w", f.w),
-                         ("fluid/hold_u", f._hold[0]), ("fluid/hold_v", f._hold[1]),
-                         ("fluid/hold_w", f._hold[2])):
-            if np.shape(d[key]) != arr.shape:
-                raise ValueError(f"checkpoint {key} has shape {np.shape(d[key])}, this grid needs "
-                                 f"{arr.shape}")
-            arr[...] = d[key]
-        f.phi = np.array(d["fluid/phi"], dtype=np.float64)
-        f.mean_pressure_gradient = float(d["fluid/mean_pressure_gradient"])
+        if f is not None:
+            for key, arr in (("fluid/u", f.u), ("fluid/v", f.v), ("fluid/w", f.w),
+                             ("fluid/hold_u", f._hold[0]), ("fluid/hold_v", f._hold[1]),
+                             ("fluid/hold_w", f._hold[2])):
+                if np.shape(d[key]) != arr.shape:
+                    raise ValueError(f"checkpoint {key} has shape {np.shape(d[key])}, this grid "
+                                     f"needs {arr.shape}")
+                arr[...] = d[key]
+            f.phi = np.array(d["fluid/phi"], dtype=np.float64)
+            f.mean_pressure_gradient = float(d["fluid/mean_pressure_gradient"])
+        if self.dem is not None:
+            self.dem.load_state_dict(sub("dem"))
+        elif self.particles is not None:
+            p = sub("particles")
+            n = len(np.atleast_1d(p["radius"]))
+            if n != len(self.particles):
+                raise ValueError(f"checkpoint holds {n} particles, this scene {len(self.particles)}")
+            for k in self.particles.ARRAYS:  # in place: the coupling holds the same arrays
+                getattr(self.particles, k)[...] = p[k]
+        if self.forcing is not None:
+            self.forcing.load_state_dict(sub("forcing"))
         self.step_count, self.time = int(d["step"]), float(d["time"])
         self.dt, self.steady_rate = float(d["dt"]), float(d["steady_rate"])
         self.last_cfl = float(d.get("last_cfl", 0.0))
-        for name in self.STATEFUL:
-            part = getattr(self, name, None)
-            sub = {k[len(name) + 1:]: v for k, v in d.items() if k.startswith(name + "/")}
-            if (part is not None and hasattr(part, "load_state_dict")) != bool(sub):
-                raise ValueError(f"checkpoint and scene disagree on '{name}' "
-                                 f"({'in' if sub else 'not in'} the checkpoint)")
-            if sub:
-                part.load_state_dict(sub)
-        if "rng/state" in d and isinstance(getattr(self, "rng", None), np.random.Generator):
+        if "rng/state" in d:
             import json
 
             self.rng.bit_generator.state = json.loads(str(d["rng/state"]))
@@ -411,6 +428,7 @@ class Simulation:
                 out["particles"]["hydro_torque"] = self.forcing.hydro_torque
             if self.dem is not None:
                 out["particles"]["dem_substeps"] = int(getattr(self.dem, "substeps", 0))
+                out["particles"].update(self.dem.summary())  # energies, contacts, packing
         ref = getattr(self.scene, "reference", None)
         if ref is not None:
             out["reference"] = {"kind": ref.kind,

@@ -25,7 +25,7 @@ _NAME = re.compile(r"^snap_(\d{9})\.h5$")
 class Hdf5Writer:
     def __init__(self, folder: Path, fields, particles: bool, sim):
         self.folder = Path(folder)
-        self.fields = tuple(fields)
+        self.fields = tuple(fields) if sim.fluid is not None else ()
         self.particles = particles
         self.cells, self.spacing = sim.grid.cells, sim.grid.spacing
         self.xdmf = self.folder / "snapshots.xdmf"

@@ -58,17 +58,13 @@ def wall_shear_stress(sim) -> float | None:
 
 
 def lift_force(sim) -> float | None:
-    """Total hydrodynamic force on the particles along the first wall-normal axis (else y).
-
-    Needs ``sim.forcing.hydrodynamic_force()`` returning an (N, 3) array in N.
-    """
+    """Total hydrodynamic force on the particles along the first wall-normal axis (else y), N."""
     forcing = getattr(sim, "forcing", None)
-    fn = getattr(forcing, "hydrodynamic_force", None)
-    if fn is None:
+    if forcing is None:
         return None
     walls = [a for a in range(3) if not sim.grid.periodic[a]]
     axis = walls[0] if walls else 1
-    return float(np.sum(np.asarray(fn())[:, axis]))
+    return float(np.sum(np.asarray(forcing.hydro_force)[:, axis]))
 
 
 def particle_kinetic_energy(sim) -> float | None:
@@ -79,14 +75,19 @@ def particle_kinetic_energy(sim) -> float | None:
                  + 0.5 * np.sum(p.inertia * np.sum(p.angular_velocity**2, axis=1)))
 
 
+def _fluid(fn: Callable) -> Callable:
+    """``fn(sim)``, or None for a scene without fluid (a dry DEM run)."""
+    return lambda sim: None if sim.fluid is None else fn(sim)
+
+
 SCALARS: dict[str, Callable] = {
-    "kinetic_energy": lambda sim: sim.fluid.kinetic_energy(),
-    "max_divergence": lambda sim: sim.fluid.max_divergence(),
-    "cfl": lambda sim: sim.last_cfl,
+    "kinetic_energy": _fluid(lambda sim: sim.fluid.kinetic_energy()),
+    "max_divergence": _fluid(lambda sim: sim.fluid.max_divergence()),
+    "cfl": _fluid(lambda sim: sim.last_cfl),
     "dt": lambda sim: sim.dt,
-    "mean_pressure_gradient": lambda sim: sim.mean_pressure_gradient,
-    "bulk_velocity": bulk_velocity,
-    "wall_shear_stress": wall_shear_stress,
+    "mean_pressure_gradient": _fluid(lambda sim: sim.mean_pressure_gradient),
+    "bulk_velocity": _fluid(bulk_velocity),
+    "wall_shear_stress": _fluid(wall_shear_stress),
     "lift_force": lift_force,
     "particle_kinetic_energy": particle_kinetic_energy,
 }

@@ -3,7 +3,7 @@
 The fluid is a ``3DCoRectMesh`` whose points are the cell corners (``ORIGIN_DXDYDZ``, listed
 z, y, x as XDMF wants, with the data stored (nz, ny, nx[, 3])), so velocity and pressure are
 ``Center="Cell"``. Particles are a ``Polyvertex`` grid with radius, velocity and angular velocity
-on its nodes. With particles, each time is a spatial collection of the two grids.
+on its nodes. Each time is a spatial collection of the grids it has (fluid, particles).
 """
 
 from __future__ import annotations
@@ -41,8 +41,6 @@ def _fluid_grid(e: SnapshotEntry, cells, spacing, indent: str) -> str:
          f'{i2}  <DataItem Format="XML" NumberType="Float" Precision="8" Dimensions="3">'
          f'{hz!r} {hy!r} {hx!r}</DataItem>\n'
          f'{i2}</Geometry>\n')
-    if e.nparticles == 0:
-        s += f'{i2}<Time Value="{e.time!r}"/>\n'
     if "velocity" in e.fields:
         s += f'{i2}<Attribute Name="velocity" AttributeType="Vector" Center="Cell">\n'
         s += _item(e.file, "/velocity", (nz, ny, nx, 3), i2 + "  ")
@@ -76,15 +74,13 @@ def xdmf_text(entries: list[SnapshotEntry], cells, spacing) -> str:
            '    <Grid Name="snapshots" GridType="Collection" CollectionType="Temporal">\n']
     ind = " " * 6
     for e in entries:
-        if e.nparticles:
-            out.append(f'{ind}<Grid Name="step_{e.step}" GridType="Collection" CollectionType="Spatial">\n')
-            out.append(f'{ind}  <Time Value="{e.time!r}"/>\n')
+        out.append(f'{ind}<Grid Name="step_{e.step}" GridType="Collection" CollectionType="Spatial">\n')
+        out.append(f'{ind}  <Time Value="{e.time!r}"/>\n')
+        if e.fields:
             out.append(_fluid_grid(e, cells, spacing, ind + "  "))
+        if e.nparticles:
             out.append(_particle_grid(e, ind + "  "))
-            out.append(f"{ind}</Grid>\n")
-        else:
-            out.append(_fluid_grid(e, cells, spacing, ind).replace(
-                'Name="fluid"', f'Name="step_{e.step}"', 1))
+        out.append(f"{ind}</Grid>\n")
     out += ["    </Grid>\n", "  </Domain>\n", "</Xdmf>\n"]
     return "".join(out)
 
