@@ -336,7 +336,7 @@ class Simulation:
                 bad = np.argwhere(~np.isfinite(getattr(self.particles, name)))
                 if bad.size:
                     self._fail(f"particle {name}", f"non-finite particle {name}",
-                               where=f"particle {bad[0][0]}")
+                               where=f"particle {bad[0][0]} ({len(bad)} values)")
         if self.fluid is None:
             if self.guard.keep_last_good:
                 self._keep_last_good()
@@ -367,41 +367,50 @@ class Simulation:
         if self.guard.keep_last_good:
             self._keep_last_good()
 
+    def _at(self, idx, comp: int | None = None) -> str:
+        """Interior index ``idx`` of velocity component ``comp`` (None: a cell centre) and where
+        it sits, in m."""
+        g = self.grid
+        coords = g.component_coords(comp) if comp is not None else [g.centres(a) for a in range(3)]
+        i, j, k = (int(n) for n in idx)
+        x = [float(coords[a][n + 1]) for a, n in enumerate((i, j, k))]
+        return f"cell ({i}, {j}, {k}), x = ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m"
+
     def _where_fastest(self) -> str:
         g = self.grid
         best = max(range(3), key=lambda c: float(np.max(np.abs(g.interior(self.fluid.velocity[c])))))
-        a = np.abs(g.interior(self.fluid.velocity[best]))
-        i, j, k = np.unravel_index(int(np.argmax(a)), a.shape)
-        return f"{'uvw'[best]} = {float(g.interior(self.fluid.velocity[best])[i, j, k]):.3g} m/s, cell ({i}, {j}, {k})"
+        comp = g.interior(self.fluid.velocity[best])
+        p = np.unravel_index(int(np.argmax(np.abs(comp))), comp.shape)
+        return f"{'uvw'[best]} = {float(comp[p]):.3g} m/s at {self._at(p, best)}"
 
     def _where_divergence(self) -> str:
         g = self.grid
         out = np.empty(g.cells)
         ops.divergence(*self.fluid.velocity, *(1.0 / hi for hi in g.spacing), 1.0, out, -1)
         a = np.where(np.isfinite(out), np.abs(out), np.inf)
-        i, j, k = np.unravel_index(int(np.argmax(a)), a.shape)
-        return f"cell ({i}, {j}, {k})"
+        return self._at(np.unravel_index(int(np.argmax(a)), a.shape))
 
     def _where_nonfinite(self) -> str:
-        for name, comp in zip("uvw", self.fluid.velocity):
-            bad = np.argwhere(~np.isfinite(self.grid.interior(comp)))
+        g = self.grid
+        for c, comp in enumerate(self.fluid.velocity):
+            bad = np.argwhere(~np.isfinite(g.interior(comp)))
             if bad.size:
-                i, j, k = bad[0]
-                where = f"{name} at cell ({i}, {j}, {k}) ({len(bad)} of {comp[1:-1, 1:-1, 1:-1].size} cells)"
+                where = (f"{self._at(bad[0], c)} ({'uvw'[c]}, {len(bad)} of "
+                         f"{g.interior(comp).size} cells)")
                 good = self._last_good  # the pressure solve spreads a NaN: say where |u| peaked before
-                if good is not None:
-                    g = self.grid
-                    c = max(range(3), key=lambda c: float(np.max(np.abs(g.interior(good[f"fluid/{'uvw'[c]}"])))))
-                    a = np.abs(g.interior(good[f"fluid/{'uvw'[c]}"]))
+                if good is not None and int(good["step"]) < self.step_count:
+                    peak = [float(np.max(np.abs(g.interior(good[f"fluid/{n}"])))) for n in "uvw"]
+                    c0 = int(np.argmax(peak))
+                    a = np.abs(g.interior(good[f"fluid/{'uvw'[c0]}"]))
                     p = np.unravel_index(int(np.argmax(a)), a.shape)
-                    where += (f"; the step before, the largest speed was {'uvw'[c]} = {a[p]:.3g} m/s "
-                              f"at cell {tuple(int(x) for x in p)}")
+                    where += (f"; the step before, the largest speed was {'uvw'[c0]} = {a[p]:.3g} m/s "
+                              f"at {self._at(p, c0)}")
                 return where
         return "unknown"
 
     def _fail(self, quantity: str, message: str, where: str = "") -> None:
         where = f" at {where}" if where else ""
-        text = f"unstable: {message}{where}, step {self.step_count}, t = {self.time:.6g} s ({quantity})"
+        text = f"unstable at step {self.step_count} (t = {self.time:.6g} s): {message}{where}"
         good = self._last_good
         if good is not None and self.failure_checkpoint is not None:
             from ibmflow.output.checkpoint import write_checkpoint

@@ -91,13 +91,22 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 
 class CheckpointWriter:
-    """Scheduled checkpoints ``folder/ckpt_<step>.h5``, keeping the ``keep`` newest."""
+    """Scheduled checkpoints ``folder/ckpt_<step>.h5``, keeping the ``keep`` newest.
 
-    def __init__(self, folder: Path, keep: int, meta: dict[str, Any]):
+    Checkpoints past the run's starting step (left by an earlier or interrupted run) and
+    half-written temporary files are removed first, so they are never mistaken for the newest."""
+
+    def __init__(self, folder: Path, keep: int, meta: dict[str, Any], start_step: int = 0):
         self.folder = Path(folder)
         self.keep = keep
         self.meta = meta
         self.last_step = -1
+        for step, old in list_checkpoints(self.folder):
+            if step > start_step:
+                old.unlink(missing_ok=True)
+        if self.folder.is_dir():
+            for tmp in self.folder.glob(".ckpt_*.tmp"):  # a write a kill interrupted
+                tmp.unlink(missing_ok=True)
 
     def __call__(self, sim) -> None:
         if sim.step_count == self.last_step:

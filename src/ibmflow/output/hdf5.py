@@ -32,22 +32,24 @@ class Hdf5Writer:
         self.entries: list[SnapshotEntry] = self._existing(sim.step_count)
 
     def _existing(self, step: int) -> list[SnapshotEntry]:
-        """Snapshots an interrupted run left (a restart keeps those up to its step)."""
+        """Snapshots an interrupted run left up to ``step`` (a restart keeps them); later ones,
+        and all of them for a run from step 0, are removed."""
         import h5py
 
         found = []
-        if self.folder.is_dir() and step > 0:
-            for p in sorted(self.folder.iterdir()):
-                m = _NAME.match(p.name)
-                if not m:
-                    continue
-                if int(m.group(1)) > step:
-                    p.unlink()
-                    continue
-                with h5py.File(p, "r") as f:
-                    n = len(f["particles/radius"]) if "particles" in f else 0
-                    found.append(SnapshotEntry(int(f.attrs["step"]), float(f.attrs["time"]), p.name,
-                                               tuple(k for k in ("velocity", "pressure") if k in f), n))
+        if not self.folder.is_dir():
+            return found
+        for p in sorted(self.folder.iterdir()):
+            m = _NAME.match(p.name)
+            if not m:
+                continue
+            if step == 0 or int(m.group(1)) > step:
+                p.unlink()
+                continue
+            with h5py.File(p, "r") as f:
+                n = len(f["particles/radius"]) if "particles" in f else 0
+                found.append(SnapshotEntry(int(f.attrs["step"]), float(f.attrs["time"]), p.name,
+                                           tuple(k for k in ("velocity", "pressure") if k in f), n))
         return found
 
     def __call__(self, sim) -> None:

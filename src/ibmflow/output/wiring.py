@@ -56,17 +56,17 @@ def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=No
 
     cache = ScalarCache()
 
-    def add(section, writer, name):
+    def add(section, writer, name, initial=True):
         outputs.writers.append(writer)
         sim.add_callback(Scheduled(section, writer, name), 1, name)
+        if initial and sim.step_count == 0:
+            writer(sim)  # the initial state
 
     if cfg.diagnostics is not None:
         from ibmflow.output.timeseries import TimeSeriesWriter
 
         series = TimeSeriesWriter(out / "timeseries.csv", cfg.diagnostics.quantities, cache,
                                   sim.step_count)
-        if sim.step_count == 0:
-            series(sim)  # the initial state
         add(cfg.diagnostics, series, "diagnostics")
     if cfg.hdf5 is not None:
         from ibmflow.output.hdf5 import Hdf5Writer
@@ -86,8 +86,9 @@ def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=No
 
         meta = {"scene": json.dumps(sim.scene.model_dump(mode="json")), "version": __version__,
                 "run_id": run_id, "threads": sim.threads}
-        add(cfg.checkpoint, CheckpointWriter(out / cfg.checkpoint.folder, cfg.checkpoint.keep, meta),
-            "checkpoint")
+        add(cfg.checkpoint, CheckpointWriter(out / cfg.checkpoint.folder, cfg.checkpoint.keep, meta,
+                                             sim.step_count),
+            "checkpoint", initial=False)
     if cfg.plot is not None and cfg.plot.figures:
         from ibmflow.output.profiles import write_profiles
 
