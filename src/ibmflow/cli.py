@@ -63,7 +63,18 @@ def _print_summary(summary: dict, out: Path) -> None:
           f"{summary['threads']} thread(s)")
     print(f"  wall time {summary['wall_time_s']:.2f} s, {summary['ns_per_cell_step']:.1f} ns per cell per step")
     diag = summary["diagnostics"]
-    print(f"  max divergence {diag['max_divergence']:.3e} 1/s, kinetic energy {diag['kinetic_energy']:.6g} m^2/s^2")
+    if "max_divergence" in diag:
+        print(f"  max divergence {diag['max_divergence']:.3e} 1/s, kinetic energy {diag['kinetic_energy']:.6g} m^2/s^2")
+    part = diag.get("particles") or {}
+    if "coordination_number" in part:
+        line = (f"  particles {part['count']}: packing fraction {part['packing_fraction']:.4f}, "
+                f"coordination number {part['coordination_number']:.3f} ({part['contacts']} contacts, "
+                f"{part['wall_contacts']} on walls), kinetic energy {part['kinetic_energy']:.4g} J")
+        if "bed_height" in part:
+            line += f", bed height {part['bed_height']:.4g} m"
+        print(line)
+        if "us_per_particle_substep" in part:
+            print(f"  DEM {part['us_per_particle_substep']:.3f} us per particle per sub-step")
     ref = diag.get("reference")
     if ref:
         print(f"  reference {ref['kind']}:")
@@ -127,6 +138,22 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from ibmflow.compare import CompareError, compare
+    from ibmflow.config.loader import ConfigError
+
+    try:
+        runs, _ = compare(args.file, args.vary or [], args.out, sets=args.set or [], jobs=args.jobs,
+                          threads=args.threads, order_key=args.order_key, timeout=args.timeout)
+    except CompareError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except ConfigError as exc:
+        print(exc.format(), file=sys.stderr)
+        return EXIT_INVALID
+    return 0 if all(r.status == "ok" for r in runs) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ibmflow", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -158,6 +185,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--restart", metavar="CKPT",
                     help="continue from a checkpoint file (or the newest in a folder)")
     sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("compare", help="run every combination of --vary values; table and plot "
+                                         "of error against run time")
+    scene_args(sp)
+    sp.add_argument("--vary", action="append", metavar="KEY=V1,V2,...", required=True,
+                    help="a config key and its values (repeatable; runs are the product)")
+    sp.add_argument("--out", required=True, help="output folder (compare.csv, compare.json, compare.png, runs/)")
+    sp.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process")
+    sp.add_argument("--threads", type=int, help="threads per run (default: cores / jobs)")
+    sp.add_argument("--order-key", help="the --vary key that is the resolution (default: the last numeric one)")
+    sp.add_argument("--timeout", type=float, help="seconds allowed per run")
+    sp.set_defaults(func=cmd_compare)
 
     sp = sub.add_parser("plot", help="draw the time series and declared figures of a finished run")
     sp.add_argument("dir", help="run folder (holds timeseries.csv, profiles/)")

@@ -128,7 +128,7 @@ class Simulation:
             cls = REGISTRIES["forcing"].get(scene.forcing.kind)
             scheme = cls(scene.forcing, self.grid, self.rho)
             self.forcing = ParticleCoupling(scheme, self.particles, self.fluid, self.rho,
-                                            scene.gravity)
+                                            scene.gravity, scene.forcing.virtual_mass)
 
     def _advance(self, dt: float) -> None:
         """One step of every stage the scene has."""
@@ -141,9 +141,14 @@ class Simulation:
             if self.dem is None:
                 self.forcing.move(dt)
         if self.dem is not None:
-            hf = self.forcing.hydro_force if self.forcing is not None else None
-            ht = self.forcing.hydro_torque if self.forcing is not None else None
+            hf = self.forcing.motion_force if self.forcing is not None else None
+            ht = self.forcing.motion_torque if self.forcing is not None else None
+            if self.forcing is not None:
+                v_old = self.particles.velocity.copy()
+                w_old = self.particles.angular_velocity.copy()
             self.dem.advance(dt, hf, ht)
+            if self.forcing is not None:
+                self.forcing.record_acceleration(v_old, w_old, dt)
 
     # --- physics helpers ---------------------------------------------------------------------
     @property

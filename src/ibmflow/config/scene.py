@@ -10,7 +10,7 @@ from __future__ import annotations
 import functools
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BeforeValidator, Field, create_model, model_validator
+from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
 from ibmflow.config.base import (Acceleration, Density, Length, Model, PressureGradient, Time,
                                  Velocity, Viscosity)
@@ -60,9 +60,15 @@ class Domain(Model):
     """A box [0, Lx] x [0, Ly] x [0, Lz] on a uniform staggered grid."""
 
     lengths: tuple[PositiveLength, PositiveLength, PositiveLength]
-    cells: tuple[CellCount, CellCount, CellCount] | None = Field(None, description="cells per axis")
+    cells: tuple[CellCount, CellCount, CellCount] | None = Field(
+        None, description="cells per axis; one number means the same on every axis")
     spacing: PositiveLength | None = Field(None, description="grid spacing, the same on every axis")
     boundaries: Boundaries = Boundaries()
+
+    @field_validator("cells", mode="before")
+    @classmethod
+    def _broadcast_cells(cls, v):
+        return (v, v, v) if isinstance(v, int) and not isinstance(v, bool) else v
 
     @model_validator(mode="after")
     def _grid(self) -> "Domain":

@@ -148,8 +148,8 @@ class CouetteSphereReference:
 class DuctLiftReference:
     """Lateral (lift) force on a sphere held at a lateral position in square-duct flow (seed ch. 5).
 
-    Reports the lift and f_L = F_L D_h^2 / (rho u_max^2 a^4) (seed eq. 3); there is no exact answer,
-    so ``error`` is the relative change of the lift over the last part of the run (steadiness).
+    Reports the lift and f_L = F_L D_h^2 / (rho u_max^2 d^4) (seed eq. 3). There is no exact
+    answer, so it reports no ``error``.
     """
 
     class Params(Model):
@@ -180,6 +180,6 @@ class DuctLiftReference:
             ax = "xyz"[w]
             out[f"lift_{ax}"] = float(F[w])
             out[f"f_L_{ax}"] = float(F[w] * d_h**2 / (rho * u_max**2 * (2 * a) ** 4))
-        hist = getattr(sim, "_lift_history", [])
-        out["error"] = float(abs(hist[-1] - hist[0]) / max(abs(hist[-1]), 1e-300)) if len(hist) > 1 else float("nan")
+        out["velocity_along_flow"] = float(st.velocity[0, flow])
+        out["angular_velocity"] = st.angular_velocity[0].tolist()
         return out

@@ -97,3 +97,59 @@ class ABCFlow:
             u = analytic.abc_flow(*X, t, nu, params.A, params.B, params.C, k)[comp]
             out.append(np.broadcast_to(u, grid.shape).copy())
         return tuple(out)
+
+
+@register("couette")
+class LinearShear:
+    """The steady plane Couette profile between the walls of the one wall-bounded axis."""
+
+    class Params(Model):
+        kind: Literal["couette"] = "couette"
+
+    @staticmethod
+    def check(params, scene) -> list[tuple[str, str]]:
+        walls = [a for a, p in enumerate(scene.domain.periodic) if not p]
+        if len(walls) != 1:
+            return [("initial.kind", f"couette needs walls on exactly one axis "
+                                     f"(this scene has {len(walls)})")]
+        return []
+
+    @staticmethod
+    def velocity(params, grid, nu: float, t: float):
+        (wa,) = [a for a in range(3) if not grid.periodic[a]]
+        lo, hi = grid.wall_velocity[wa, 0], grid.wall_velocity[wa, 1]
+        out = [np.zeros(grid.shape) for _ in range(3)]
+        for comp in range(3):
+            if comp == wa:
+                continue
+            s = component_mesh(grid, comp)[wa] / grid.lengths[wa]
+            out[comp][...] = lo[comp] + (hi[comp] - lo[comp]) * s
+        return tuple(out)
+
+
+@register("duct")
+class LaminarDuct:
+    """Fully developed laminar flow in a rectangular duct (White eq. 3-48) at a given bulk velocity,
+    along the one periodic axis."""
+
+    class Params(Model):
+        kind: Literal["duct"] = "duct"
+        bulk_velocity: Velocity = Field(..., description="mean velocity along the periodic axis")
+
+    @staticmethod
+    def check(params, scene) -> list[tuple[str, str]]:
+        if sum(scene.domain.periodic) != 1:
+            return [("initial.kind", "duct needs walls on exactly two axes and one periodic axis")]
+        return []
+
+    @staticmethod
+    def velocity(params, grid, nu: float, t: float):
+        (fa,) = [a for a in range(3) if grid.periodic[a]]
+        wa, wb = [a for a in range(3) if a != fa]
+        ha, hb = grid.lengths[wa] / 2, grid.lengths[wb] / 2
+        X = component_mesh(grid, fa)
+        u = analytic.rectangular_duct(ha, hb, X[wa] - ha, X[wb] - hb)
+        q = analytic.rectangular_duct_flow_rate(ha, hb)
+        out = [np.zeros(grid.shape) for _ in range(3)]
+        out[fa][...] = u * params.bulk_velocity / (q / (4 * ha * hb))
+        return tuple(out)

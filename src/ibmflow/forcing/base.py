@@ -15,9 +15,24 @@ Either form stays stable at density ratio 1, where the rigid-body approximation 
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Annotated
 
+import numpy as np
+from pydantic import Field
+
+from ibmflow.config.base import Model
 from ibmflow.forcing import geometry as geo
+
+# Uhlmann (2005): explicit coupling goes unstable below about this particle/fluid density ratio
+EXPLICIT_DENSITY_LIMIT = 1.2
+
+
+class CouplingParams(Model):
+    """Parameters every scheme shares: the coupling of the particle motion."""
+
+    virtual_mass: Annotated[float, Field(ge=0.0, le=4.0)] = Field(
+        1.0, description="virtual-mass coefficient C_V of the stabilised particle update "
+                         "(Schwarz et al. 2015); free particles need rho_p/rho_f + C_V >= 1.2")
 
 
 class ForcingScheme:
@@ -44,17 +59,24 @@ class ForcingScheme:
     def check(cls, params, scene) -> list[tuple[str, str]]:
         """Scene-level checks (field path, message); the density-ratio limit is checked here."""
         errors = []
-        if cls.min_density_ratio is not None and scene.particles is not None and scene.fluid:
-            from ibmflow.config.particles import build_particles
+        if scene.particles is None or not scene.fluid:
+            return errors
+        from ibmflow.config.particles import build_particles
 
-            st = build_particles(scene.particles, scene.domain.lengths, scene.domain.periodic)
-            free = st.constraint != 1
-            if np.any(free):
-                ratio = float(np.min(st.density[free]) / scene.fluid.density)
-                if ratio < cls.min_density_ratio:
-                    errors.append(("forcing.kind", f"{cls.kind} couples moving particles explicitly "
-                                   f"and is unstable below a particle/fluid density ratio of "
-                                   f"{cls.min_density_ratio:g}; this scene has {ratio:.3g}. Use "
-                                   f"volume_fraction or direct_forcing, or fix the particles"))
+        st = build_particles(scene.particles, scene.domain.lengths, scene.domain.periodic)
+        free = st.constraint != 1
+        if not np.any(free):
+            return errors
+        ratio = float(np.min(st.density[free]) / scene.fluid.density)
+        cv = params.virtual_mass
+        if cls.min_density_ratio is not None and ratio < cls.min_density_ratio:
+            errors.append(("forcing.kind", f"{cls.kind} is unstable for moving particles below a "
+                           f"particle/fluid density ratio of {cls.min_density_ratio:g}; this scene "
+                           f"has {ratio:.3g}"))
+        elif ratio + cv < EXPLICIT_DENSITY_LIMIT:
+            errors.append(("forcing.virtual_mass", f"the particle update is explicit and unstable "
+                           f"when density ratio + virtual_mass < {EXPLICIT_DENSITY_LIMIT:g} (Uhlmann "
+                           f"2005); this scene has {ratio:.3g} + {cv:g}; raise virtual_mass to at "
+                           f"least {EXPLICIT_DENSITY_LIMIT - ratio:.3g}"))
         return errors
 

@@ -5,6 +5,12 @@ scheme forces the fluid in every stage through the fluid solver's hooks, and the
 step give the hydrodynamic force and torque (see ibmflow.forcing.base for the formula). Without
 contact models the rigid bodies then move here (Newton–Euler, trapezoidal position update);
 with contact models the DEM solver moves them, holding that force over its sub-steps.
+
+Light and neutrally buoyant particles: both sides of Newton's law get a virtual-mass term
+C_V rho_f V du_p/dt, implicit on the left, extrapolated from the previous step on the right
+(Schwarz, Kempe & Froehlich 2015, JCP 281, 591, eq. 13), and likewise C_V (rho_f/rho_p) I dw/dt
+for rotation. It changes nothing at steady state and keeps the coupling stable at density ratio
+1.0, where the lagged inside-fluid term alone still oscillates at coarse resolution.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from ibmflow.particles.state import FIXED, LATERAL_FIXED, ParticleState
 
 class ParticleCoupling:
     def __init__(self, scheme, state: ParticleState, fluid, rho_f: float,
-                 gravity=(0.0, 0.0, 0.0)):
+                 gravity=(0.0, 0.0, 0.0), virtual_mass: float = 1.0):
         self.scheme = scheme
         self.state = state
         self.fluid = fluid
@@ -27,6 +33,12 @@ class ParticleCoupling:
         n = len(state)
         self.hydro_force = np.zeros((n, 3))
         self.hydro_torque = np.zeros((n, 3))
+        self.virtual_mass = float(virtual_mass)
+        # the force and torque that move the particles (hydrodynamic, virtual-mass stabilised)
+        self.motion_force = np.zeros((n, 3))
+        self.motion_torque = np.zeros((n, 3))
+        self._accel = np.zeros((n, 3))  # du/dt and dw/dt of the last step (the extrapolation)
+        self._alpha = np.zeros((n, 3))
         self.fluid_force_last = np.zeros((n, 3))  # force the scheme put into the fluid, last stage
         self._stage_force = np.zeros((n, 3))
         self._stage_torque = np.zeros((n, 3))
@@ -93,6 +105,15 @@ class ParticleCoupling:
             jt = jt + ang - self._inside_start[1]
         self.hydro_force = jf / dt
         self.hydro_torque = jt / dt
+        st = self.state
+        weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
+        mv = self.virtual_mass * self.rho_f * st.volume
+        iv = self.virtual_mass * self.rho_f / st.density * st.inertia
+        # Schwarz et al. (2015) eq. 13: (m + C rho_f V) a = F + W + C rho_f V a_prev
+        acc = (self.hydro_force + weight + mv[:, None] * self._accel) / (st.mass + mv)[:, None]
+        alp = (self.hydro_torque + iv[:, None] * self._alpha) / (st.inertia + iv)[:, None]
+        self.motion_force = st.mass[:, None] * acc - weight
+        self.motion_torque = st.inertia[:, None] * alp
 
     def move(self, dt: float) -> None:
         """Newton–Euler with the step's hydrodynamic impulse and buoyancy-corrected gravity."""
@@ -100,16 +121,18 @@ class ParticleCoupling:
         m, inertia = st.mass, st.inertia
         weight = (m - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
         v_old = st.velocity.copy()
+        w_old = st.angular_velocity.copy()
         moving = st.constraint != FIXED
-        dv = dt * (self.hydro_force + weight) / m[:, None]
+        dv = dt * (self.motion_force + weight) / m[:, None]
         st.velocity[moving] += dv[moving]
-        st.angular_velocity[moving] += (dt * self.hydro_torque / inertia[:, None])[moving]
+        st.angular_velocity[moving] += (dt * self.motion_torque / inertia[:, None])[moving]
         lateral = st.constraint == LATERAL_FIXED
         if np.any(lateral):
             # seed ch. 5: the cross-section velocity components are set to zero every step
             keep = np.zeros(3, bool)
             keep[st.flow_axis] = True
             st.velocity[np.ix_(lateral, ~keep)] = 0.0
+        self.record_acceleration(v_old, w_old, dt)
         step = 0.5 * dt * (v_old + st.velocity)
         step[~moving] = 0.0
         st.position += step
@@ -117,9 +140,20 @@ class ParticleCoupling:
             if g.periodic[a]:
                 st.position[:, a] %= g.lengths[a]
 
+    def record_acceleration(self, v_old, w_old, dt: float) -> None:
+        """The accelerations the particles actually had this step (constraints included)."""
+        self._accel = (self.state.velocity - v_old) / dt
+        self._alpha = (self.state.angular_velocity - w_old) / dt
+
     def state_dict(self) -> dict:
-        return {"hydro_force": self.hydro_force.copy(), "hydro_torque": self.hydro_torque.copy()}
+        return {"hydro_force": self.hydro_force.copy(), "hydro_torque": self.hydro_torque.copy(),
+                "motion_force": self.motion_force.copy(), "motion_torque": self.motion_torque.copy(),
+                "accel": self._accel.copy(), "alpha": self._alpha.copy()}
 
     def load_state_dict(self, d) -> None:
         self.hydro_force = np.array(d["hydro_force"])
         self.hydro_torque = np.array(d["hydro_torque"])
+        for key, attr in (("motion_force", "motion_force"), ("motion_torque", "motion_torque"),
+                          ("accel", "_accel"), ("alpha", "_alpha")):
+            if key in d:
+                setattr(self, attr, np.array(d[key]))

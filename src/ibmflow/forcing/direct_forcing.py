@@ -18,7 +18,7 @@ from numba import prange
 from pydantic import Field
 
 from ibmflow.config.base import Model
-from ibmflow.forcing.base import ForcingScheme
+from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import wrap_index
 from ibmflow.forcing.kernels import KERNELS, SUPPORT, weights_1d
 from ibmflow.registry import REGISTRIES
@@ -115,7 +115,7 @@ class DirectForcing(ForcingScheme):
     stage = "pre_projection"
     inside_fluid = True
 
-    class Params(Model):
+    class Params(CouplingParams):
         kind: Literal["direct_forcing"] = "direct_forcing"
         kernel: Literal["peskin4", "roma3"] = Field("roma3", description="regularised delta kernel")
         retraction: Annotated[float, Field(ge=0.0, le=1.0)] = Field(

@@ -1,7 +1,7 @@
 """Ghost-cell immersed boundary (Tseng & Ferziger 2003; Luo et al. 2016), as a discrete forcing.
 
-Inside each sphere, nodes within ``band`` grid spacings of the surface are ghost nodes (several
-layers on the staggered grid, seed fig. 2-2). For a ghost node G the boundary point IB is its
+Inside each sphere, a node with at least one fluid node among its six neighbours (the reach of the
+second-order stencil) is a ghost node (Tseng & Ferziger 2003, seed fig. 2-2). For a ghost node G the boundary point IB is its
 projection on the surface and the mirror point M = 2 IB - G lies in the fluid; phi_M is
 interpolated trilinearly from the surrounding nodes (47)–(51), where a node of that stencil that is
 itself inside the body is replaced by the boundary value (the reduced stencil of seed fig. 2-3),
@@ -12,14 +12,12 @@ the momentum balance of the forced fluid (see ibmflow.forcing.base).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Literal
 
 import numba as nb
 import numpy as np
-from pydantic import Field
-
 from ibmflow.config.base import Model
-from ibmflow.forcing.base import ForcingScheme
+from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import wrap_index
 from ibmflow.registry import REGISTRIES
 
@@ -30,7 +28,7 @@ def _upper(c, a, cells, periodic):
 
 
 @nb.njit(cache=True, nogil=True)
-def build_nodes(position, radius, origin, spacing, periodic, cells, B, band, count_only,
+def build_nodes(position, radius, origin, spacing, periodic, cells, B, count_only,
                 node, comp, part, rel, rib, sten, sw, sin):
     """Classify box nodes; with count_only return the number of forced nodes, else fill arrays.
 
@@ -65,7 +63,16 @@ def build_nodes(position, radius, origin, spacing, periodic, cells, B, band, cou
                             comp[n] = c
                             part[n] = p
                             depth = r - d
-                            if depth > band or d == 0.0:
+                            ghost = False
+                            for a in range(3):
+                                for sgn in (-1.0, 1.0):
+                                    dn = 0.0
+                                    for e in range(3):
+                                        xe = x[e] + (sgn * spacing[a] if e == a else 0.0)
+                                        dn += xe * xe
+                                    if dn >= r * r:
+                                        ghost = True
+                            if not ghost or d == 0.0:
                                 sw[n, 0] = -1.0  # interior node: rigid-body velocity
                             else:
                                 for a in range(3):
@@ -152,18 +159,14 @@ class GhostCell(ForcingScheme):
     stage = "pre_projection"
     inside_fluid = True
     margin = 3
-    # explicit sharp-interface coupling: refused for free particles lighter than this (see docs)
-    min_density_ratio = 1.2
 
-    class Params(Model):
+    class Params(CouplingParams):
         kind: Literal["ghost_cell"] = "ghost_cell"
-        band: Annotated[float, Field(gt=0.5, le=4.0)] = Field(
-            1.8, description="depth of the ghost layer inside the body, in grid spacings")
 
     def update_geometry(self, state, origin, alpha, B) -> None:
         g = self.grid
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
-                np.array(g.cells), B, self.params.band * max(g.spacing))
+                np.array(g.cells), B)
         z3i, z1i, z3, z8 = (np.zeros((0, 3), np.int64), np.zeros(0, np.int64), np.zeros((0, 3)),
                             np.zeros((0, 8)))
         n = build_nodes(*args, True, z3i, z1i, z1i, z3, z3, np.zeros((0, 8, 3), np.int64), z8,

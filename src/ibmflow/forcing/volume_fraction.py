@@ -15,7 +15,7 @@ import numpy as np
 from numba import prange
 
 from ibmflow.config.base import Model
-from ibmflow.forcing.base import ForcingScheme
+from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import wrap_index
 from ibmflow.registry import REGISTRIES
 
@@ -88,7 +88,7 @@ class VolumeFraction(ForcingScheme):
     inside_fluid = False  # seed eqs. 70–71: the impulse is the volume integral of the forcing
     margin = 2
 
-    class Params(Model):
+    class Params(CouplingParams):
         kind: Literal["volume_fraction"] = "volume_fraction"
 
     def update_geometry(self, state, origin, alpha, B) -> None:

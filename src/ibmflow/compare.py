@@ -1,0 +1,279 @@
+"""``ibmflow compare``: run every combination of varied config keys, tabulate error against run time.
+
+Each run is a separate ``ibmflow run`` process with its share of the cores (NUMBA_NUM_THREADS and
+the FFT workers set to it), so runs do not disturb each other's timing beyond sharing the memory
+bus. The table holds each run's error against the reference the scene declares
+(``summary.diagnostics.reference.error``) and its run time; the observed order of each line is the
+least-squares slope of log(error) against log(resolution).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from ibmflow.output.atomic import atomic_path, write_json
+
+
+class CompareError(ValueError):
+    pass
+
+
+def split_values(raw: str) -> list[str]:
+    """Split ``a,b,[1,2],{k: v}`` at the commas outside brackets and braces."""
+    out, depth, cur = [], 0, ""
+    for ch in raw:
+        if ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur.strip())
+    if depth != 0 or any(v == "" for v in out):
+        raise CompareError(f"cannot split {raw!r} into values (empty value or unbalanced brackets)")
+    return out
+
+
+def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
+    axes = []
+    for item in items:
+        if "=" not in item:
+            raise CompareError(f"--vary expects key=v1,v2,...; got {item!r}")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise CompareError(f"--vary has an empty key in {item!r}")
+        if key in (k for k, _ in axes):
+            raise CompareError(f"--vary {key} is given twice")
+        axes.append((key, split_values(raw)))
+    if not axes:
+        raise CompareError("give at least one --vary key=v1,v2,...")
+    return axes
+
+
+@dataclass
+class Run:
+    index: int
+    values: dict[str, str]
+    folder: Path
+    status: str = "pending"
+    rc: int | None = None
+    summary: dict = field(default_factory=dict)
+    message: str = ""
+
+    @property
+    def reference(self) -> dict:
+        return (self.summary.get("diagnostics") or {}).get("reference") or {}
+
+    @property
+    def error(self) -> float:
+        e = self.reference.get("error")
+        return float(e) if isinstance(e, (int, float)) else math.nan
+
+    @property
+    def run_time(self) -> float:
+        """Stepping time without the first step (which compiles or loads the kernels)."""
+        s = self.summary
+        if s.get("ns_per_cell_step") and s.get("steps", 0) > 1:
+            return s["ns_per_cell_step"] * s["ncells"] * (s["steps"] - 1) * 1e-9
+        return float(s.get("wall_time_s", math.nan))
+
+
+def _threads_per_job(jobs: int, threads: int | None) -> int:
+    if threads is not None:
+        return threads
+    return max(1, (os.cpu_count() or 1) // jobs)
+
+
+def _execute(run: Run, scene: str, sets: list[str], threads: int, timeout: float | None) -> Run:
+    run.folder.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "ibmflow", "run", scene, "--out", str(run.folder), "--quiet",
+           "--progress", "0", "--threads", str(threads)]
+    for s in sets + [f"{k}={v}" for k, v in run.values.items()]:
+        cmd += ["--set", s]
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
+    with open(run.folder / "log.txt", "w") as log:
+        log.write(" ".join(cmd) + "\n")
+        log.flush()
+        try:
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, timeout=timeout)
+            run.rc = proc.returncode
+        except subprocess.TimeoutExpired:
+            run.rc = None
+            run.status = "timeout"
+            run.message = f"no result within {timeout:g} s"
+            return run
+    summary = run.folder / "summary.json"
+    if run.rc == 0 and summary.exists():
+        run.summary = json.loads(summary.read_text())
+        run.status = "ok"
+    else:
+        run.status = {2: "invalid", 3: "unstable"}.get(run.rc, "failed")
+        lines = (run.folder / "log.txt").read_text().strip().splitlines()
+        run.message = lines[-1] if len(lines) > 1 else f"exit status {run.rc}"
+    return run
+
+
+def _resolution(run: Run, key: str) -> float:
+    """The resolution of a run: cells per diameter when the reference reports it, else the value."""
+    cpd = run.reference.get("cells_per_diameter")
+    if isinstance(cpd, (int, float)):
+        return float(cpd)
+    v = yaml.safe_load(run.values[key])
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return float(v)
+    if isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
+        return float(max(v))
+    return math.nan
+
+
+def observed_order(points: list[tuple[float, float]]) -> float:
+    """-d log(error) / d log(resolution), least squares over the points with finite values."""
+    pts = [(math.log(r), math.log(e)) for r, e in points if r > 0 and e > 0 and math.isfinite(r * e)]
+    if len(pts) < 2:
+        return math.nan
+    n = len(pts)
+    mx = sum(p[0] for p in pts) / n
+    my = sum(p[1] for p in pts) / n
+    sxx = sum((p[0] - mx) ** 2 for p in pts)
+    if sxx == 0:
+        return math.nan
+    return -sum((p[0] - mx) * (p[1] - my) for p in pts) / sxx
+
+
+def group_lines(runs: list[Run], axes: list[tuple[str, list[str]]], res_key: str | None):
+    """Lines of the plot: runs that differ only in the resolution key, in resolution order."""
+    keys = [k for k, _ in axes if k != res_key]
+    lines: dict[str, list[Run]] = {}
+    for r in runs:
+        label = ", ".join(f"{r.values[k]}" for k in keys) or "runs"
+        lines.setdefault(label, []).append(r)
+    out = []
+    for label, rs in lines.items():
+        if res_key is not None:
+            rs = sorted(rs, key=lambda r: _resolution(r, res_key))
+        order = (observed_order([(_resolution(r, res_key), r.error) for r in rs if r.status == "ok"])
+                 if res_key is not None else math.nan)
+        out.append((label, rs, order))
+    return out
+
+
+def _pick_resolution_key(axes, explicit: str | None) -> str | None:
+    if explicit is not None:
+        if explicit not in (k for k, _ in axes):
+            raise CompareError(f"--order-key {explicit} is not one of the --vary keys")
+        return explicit
+    for key, values in reversed(axes):
+        parsed = [yaml.safe_load(v) for v in values]
+        if all(isinstance(v, (int, float, list)) and not isinstance(v, bool) for v in parsed):
+            return key
+    return None
+
+
+def write_table(out: Path, runs: list[Run], axes, lines, res_key) -> None:
+    keys = [k for k, _ in axes]
+    cols = keys + ["status", "error", "run_time_s", "wall_time_s", "steps", "cells", "threads",
+                   "ns_per_cell_step", "resolution", "message"]
+    rows = []
+    for r in runs:
+        s = r.summary
+        rows.append({**r.values, "status": r.status, "error": r.error, "run_time_s": r.run_time,
+                     "wall_time_s": s.get("wall_time_s", math.nan), "steps": s.get("steps"),
+                     "cells": "x".join(map(str, s.get("cells", []))), "threads": s.get("threads"),
+                     "ns_per_cell_step": s.get("ns_per_cell_step", math.nan),
+                     "resolution": _resolution(r, res_key) if res_key else math.nan,
+                     "message": r.message})
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols)
+    w.writeheader()
+    w.writerows(rows)
+    with atomic_path(out / "compare.csv") as tmp:
+        tmp.write_text(buf.getvalue())
+    write_json(out / "compare.json", {
+        "vary": {k: v for k, v in axes},
+        "resolution_key": res_key,
+        "runs": [{**row, "reference": r.reference, "folder": str(r.folder)} for row, r in zip(rows, runs)],
+        "lines": [{"label": label, "observed_order": order} for label, _, order in lines],
+    })
+
+
+def plot(out: Path, lines, title: str) -> Path | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for label, rs, order in lines:
+        pts = [(r.run_time, r.error) for r in rs if r.status == "ok" and r.error > 0]
+        if not pts:
+            continue
+        lab = label + (f" (order {order:.2f})" if math.isfinite(order) else "")
+        ax.loglog([p[0] for p in pts], [p[1] for p in pts], "o-", label=lab)
+    ax.set_xlabel("run time [s] (stepping, first step excluded)")
+    ax.set_ylabel("relative error against the reference")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    with atomic_path(out / "compare.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return out / "compare.png"
+
+
+def compare(scene: str, vary: list[str], out: str | Path, sets: list[str] = (), jobs: int = 1,
+            threads: int | None = None, order_key: str | None = None, timeout: float | None = None,
+            echo=print) -> tuple[list[Run], list]:
+    from ibmflow.config.loader import load_scene
+
+    axes = parse_vary(vary)
+    if jobs < 1:
+        raise CompareError(f"--jobs must be at least 1 (got {jobs})")
+    res_key = _pick_resolution_key(axes, order_key)
+    out = Path(out)
+    combos = list(itertools.product(*[vals for _, vals in axes]))
+    runs = [Run(i, dict(zip([k for k, _ in axes], c)), out / "runs" / f"run_{i:03d}")
+            for i, c in enumerate(combos)]
+    # validate every combination before starting any (ConfigError names the field)
+    for r in runs:
+        load_scene(scene, list(sets) + [f"{k}={v}" for k, v in r.values.items()])
+    nthreads = _threads_per_job(jobs, threads)
+    echo(f"compare: {len(runs)} runs, {jobs} at a time, {nthreads} thread(s) each")
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_execute, r, scene, list(sets), nthreads, timeout) for r in runs]
+        for f in futures:
+            r = f.result()
+            desc = ", ".join(f"{k}={v}" for k, v in r.values.items())
+            if r.status == "ok":
+                echo(f"  [{r.index + 1}/{len(runs)}] {desc}: error {r.error:.4g}, "
+                     f"run time {r.run_time:.3g} s")
+            else:
+                echo(f"  [{r.index + 1}/{len(runs)}] {desc}: {r.status}: {r.message}")
+    lines = group_lines(runs, axes, res_key)
+    write_table(out, runs, axes, lines, res_key)
+    png = plot(out, lines, Path(scene).stem)
+    echo(f"compare: done in {time.perf_counter() - t0:.1f} s; table {out / 'compare.csv'}"
+         + (f", plot {png}" if png else " (no plot: matplotlib is the viz extra)"))
+    for label, _, order in lines:
+        if math.isfinite(order):
+            echo(f"  {label}: observed order {order:.2f}")
+    return runs, lines
