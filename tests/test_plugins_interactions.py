@@ -91,3 +91,16 @@ def test_installed_hertz_plugin():
     # the Tsuji damping recovers e approximately for Hertz contacts (a few %, Antypov & Elliott 2011)
     assert e == pytest.approx(0.9, rel=0.05)
     assert np.allclose(s.velocity.sum(0), 0.0, atol=1e-18)  # momentum conserved
+
+
+def test_ci_installs_the_example_plugin():
+    # README's test command and .ci/run's are the same, and both install plugins/ibmflow-hertz
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    readme = re.findall(r"^pip install -e .*pytest.*$", (root / "README.md").read_text(), re.M)
+    ci = [line for line in (root / ".ci" / "run").read_text().splitlines() if "pytest" in line]
+    assert len(readme) == 1 and ci == readme
+    assert "-e plugins/ibmflow-hertz" in readme[0]
+    assert (root / "plugins" / "ibmflow-hertz" / "pyproject.toml").exists()

@@ -10,6 +10,7 @@ hydrodynamic force and torque held constant over them.
 from __future__ import annotations
 
 import math
+import time as _time
 from typing import Any, Sequence
 
 import numpy as np
@@ -73,6 +74,9 @@ class DemSolver:
         self.ref_pos = state.position.copy()
         self.time = 0.0
         self.substeps = 0  # sub-steps taken by the last advance
+        self.substeps_total = 0  # and by all advances, with their wall time (after the first)
+        self.advance_seconds = 0.0
+        self._advanced = False
         self._dt_max = self._max_dt()
         self._hold_constraints()
         if self.models and n:
@@ -127,11 +131,16 @@ class DemSolver:
             self.time += dt_outer
             return
         fext, text = self._external(hydro_force, hydro_torque)
+        t0 = _time.perf_counter()
         self.pairs, self.hist = self._mod.advance(
             nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, s.radius,
             self._invm, self._invi, s.constraint, s.flow_axis, fext, text, self._P, self.lengths,
             self.periodic, self.walls, self.wall_velocity, self.pairs, self.hist, self.wall_hist,
             self.ref_pos, self.skin, self.cut, self._fc, self._tc, self._vp, self._wp)
+        if self._advanced:  # the first call may compile or load the loop
+            self.advance_seconds += _time.perf_counter() - t0
+            self.substeps_total += nsub
+        self._advanced = True
         s.force[:] = self._fc + fext
         s.torque[:] = self._tc + text
         self.time += dt_outer
@@ -175,6 +184,12 @@ class DemSolver:
         buoyant = m - (0.0 if self.fluid_density is None else self.fluid_density * s.volume)
         pot = -float(np.sum(buoyant * (s.position @ self.gravity)))
         return {"kinetic": kin, "rotational": rot, "potential": pot, "total": kin + rot + pot}
+
+    def summary(self) -> dict:
+        """Energies, contacts, coordination number, packing fraction (``dem.packing``)."""
+        from ibmflow.dem.packing import packing_summary
+
+        return packing_summary(self)
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """Everything a restart needs to continue bitwise: particles, history, Verlet list."""
