@@ -67,7 +67,8 @@ def exact_velocity(sim):
             z = g.centres(wa)
             shape = [1, 1, 1]
             shape[wa] = z.size
-            out[c][...] = analytic.plane_poiseuille(z, g.lengths[wa], -G, mu).reshape(shape)
+            out[c][...] = _at_bulk(sim, analytic.plane_poiseuille(z, g.lengths[wa], -G, mu)
+                                   ).reshape(shape)
             return out
         if kind == "square_duct" and len(walls) == 2:
             wa, wb = walls
@@ -75,12 +76,22 @@ def exact_velocity(sim):
             yb = g.centres(wb) - g.lengths[wb] / 2
             A, B = np.meshgrid(ya, yb, indexing="ij")
             la, lb = g.lengths[wa] / 2, g.lengths[wb] / 2
-            u = analytic.rectangular_duct(la, lb, A, B, -G, mu)
+            u = _at_bulk(sim, analytic.rectangular_duct(la, lb, A, B, -G, mu))
             shape = [1, 1, 1]
             shape[wa], shape[wb] = ya.size, yb.size
             out[c][...] = u.reshape(shape)
             return out
     return None
+
+
+def _at_bulk(sim, u: np.ndarray) -> np.ndarray:
+    """A steady profile (on ghosted cell centres) for the current pressure gradient; with
+    bulk-velocity driving, scaled to that bulk velocity over the interior (the steady state of
+    the run, whatever its gradient now)."""
+    d = sim.scene.driving
+    if d.kind == "bulk_velocity":
+        return u * (d.value / np.mean(u[(slice(1, -1),) * u.ndim]))
+    return u
 
 
 def write_profiles(sim, figures, folder: Path) -> list[Path]:
@@ -90,7 +101,7 @@ def write_profiles(sim, figures, folder: Path) -> list[Path]:
         x, num = _line(sim, sim.fluid.velocity, fig)
         ex = _line(sim, exact, fig)[1] if exact is not None else np.full_like(num, np.nan)
         buf = io.StringIO()
-        buf.write(f"# {fig.name}: {fig.component}-velocity along {fig.along} (m/s) at t = {sim.time!r} s, "
+        buf.write(f"# {fig.name}: {fig.component}-velocity along {fig.along} (m/s) at t = {sim.time:.4g} s, "
                   f"reference {getattr(getattr(sim.scene, 'reference', None), 'kind', 'none')}\n")
         buf.write(f"{fig.along},numerical,exact\n")
         for row in zip(x, num, ex):

@@ -83,8 +83,8 @@ def _fluid(fn: Callable) -> Callable:
 SCALARS: dict[str, Callable] = {
     "kinetic_energy": _fluid(lambda sim: sim.fluid.kinetic_energy()),
     "max_divergence": _fluid(lambda sim: sim.fluid.max_divergence()),
-    "cfl": _fluid(lambda sim: sim.last_cfl),
-    "dt": lambda sim: sim.dt,
+    "cfl": _fluid(lambda sim: sim.last_cfl if sim.step_count else None),  # none before a step
+    "dt": lambda sim: sim.dt if sim.step_count else None,
     "mean_pressure_gradient": _fluid(lambda sim: sim.mean_pressure_gradient),
     "bulk_velocity": _fluid(bulk_velocity),
     "wall_shear_stress": _fluid(wall_shear_stress),

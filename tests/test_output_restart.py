@@ -1,0 +1,115 @@
+"""Checkpoints: a run killed mid-way (SIGKILL) and restarted with ``--restart`` ends bitwise
+identical to an uninterrupted run; checkpoints are written atomically."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from output_scenes import dry_scene
+
+from ibmflow.cli import main
+from ibmflow.output import checkpoint as ck
+
+CLI = [sys.executable, "-c", "import sys; from ibmflow.cli import main; sys.exit(main())"]
+
+
+def killed_mid_way(args, folder, at_step, timeout=60.0):
+    """Start ``ibmflow run args`` and SIGKILL it once the checkpoint of ``at_step`` exists."""
+    proc = subprocess.Popen(CLI + args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    target = folder / ck.checkpoint_name(at_step)
+    start = time.monotonic()
+    while not target.exists():
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended (rc {proc.returncode}) before it could be killed: "
+                        f"{proc.stderr.read().decode()[-2000:]}")
+        if time.monotonic() - start > timeout:
+            proc.kill()
+            pytest.fail("no checkpoint appeared")
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+
+
+def assert_bitwise(a_path, b_path):
+    a, _ = ck.read_checkpoint(a_path)
+    b, _ = ck.read_checkpoint(b_path)
+    assert sorted(a) == sorted(b)
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    return a
+
+
+def run_killed_and_restarted(tmp_path, scene_args, steps, every, kill_at):
+    ref, cut = tmp_path / "uninterrupted", tmp_path / "interrupted"
+    common = [*scene_args, "--threads", "1", "--quiet", "--set", f"time.steps={steps}",
+              "--set", f"output.checkpoint={{every: {every}}}",
+              "--set", f"output.diagnostics={{every: {every // 2}}}"]
+    assert main(["run", *common, "--out", str(ref)]) == 0
+    killed_mid_way(["run", *common, "--out", str(cut)], cut / "checkpoints", kill_at)
+    left = ck.list_checkpoints(cut / "checkpoints")
+    assert left and left[-1][0] < steps  # killed before the end
+    for _, path in left:  # whatever was on disk at the kill is a complete checkpoint
+        ck.read_checkpoint(path)
+    done = subprocess.run(CLI + ["run", *common, "--out", str(cut), "--restart", str(cut)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    final = ck.checkpoint_name(steps)
+    state = assert_bitwise(ref / "checkpoints" / final, cut / "checkpoints" / final)
+    assert int(state["step"]) == steps
+    # the time series continues where the checkpoint left it: no gap, no repeated rows
+    assert (ref / "timeseries.csv").read_text() == (cut / "timeseries.csv").read_text()
+    return state
+
+
+def test_fluid_restart_is_bitwise(tmp_path, example):
+    scene = [example("square_duct.yaml"), "--set", "domain.cells=[4,16,16]",
+             "--set", "time.steady_tolerance=null"]
+    state = run_killed_and_restarted(tmp_path, scene, steps=120, every=10, kill_at=20)
+    assert {"fluid/u", "fluid/v", "fluid/w", "fluid/phi", "fluid/hold_u",
+            "fluid/mean_pressure_gradient", "time", "dt"} <= set(state)
+
+
+def test_dry_dem_restart_is_bitwise(tmp_path):
+    state = run_killed_and_restarted(tmp_path, [dry_scene(tmp_path)], steps=1200, every=100,
+                                     kill_at=200)
+    assert len(state["dem/pairs"]) > 0 and np.any(state["dem/hist"] != 0)  # contact history
+    assert np.any(state["dem/wall_hist"] != 0)
+
+
+def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
+    path = tmp_path / "ckpt_000000001.h5"
+    good = {"step": np.int64(1), "fluid/u": np.arange(6.0).reshape(2, 3)}
+    ck.write_checkpoint(path, good)
+    replaced = []
+    real_replace = os.replace
+    monkeypatch.setattr(os, "replace", lambda a, b: (replaced.append((a, b)), real_replace(a, b)))
+    ck.write_checkpoint(path, {"step": np.int64(2), "fluid/u": np.zeros((2, 3))})
+    assert len(replaced) == 1 and str(replaced[0][1]) == str(path)
+    assert str(replaced[0][0]) != str(path) and os.path.dirname(replaced[0][0]) == str(tmp_path)
+    # a write that fails half-way leaves the previous file whole and no temporary behind
+    with pytest.raises(TypeError):
+        ck.write_checkpoint(path, {"step": np.int64(3), "fluid/u": np.ones(3), "bad": object()})
+    state, _ = ck.read_checkpoint(path)
+    assert int(state["step"]) == 2 and np.array_equal(state["fluid/u"], np.zeros((2, 3)))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+def test_restart_from_a_mismatched_checkpoint_is_refused(tmp_path, example, capsys):
+    out = tmp_path / "duct"
+    assert main(["run", example("square_duct.yaml"), "--set", "domain.cells=[4,16,16]",
+                 "--set", "time.steps=4", "--set", "output.checkpoint={every: 2}", "--quiet",
+                 "--threads", "1", "--out", str(out)]) == 0
+    code = main(["run", example("square_duct.yaml"), "--set", "domain.cells=[4,16,32]",
+                 "--set", "time.steps=8", "--quiet", "--threads", "1", "--out", str(tmp_path / "b"),
+                 "--restart", str(out / "checkpoints")])
+    assert code == 2
+    assert "cannot restart" in capsys.readouterr().err
+    assert main(["run", dry_scene(tmp_path), "--quiet", "--out", str(tmp_path / "c"),
+                 "--restart", str(out / "checkpoints")]) == 2
+    assert "disagree" in capsys.readouterr().err
