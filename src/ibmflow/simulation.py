@@ -138,7 +138,7 @@ class Simulation:
             self.fluid.step(dt)
         if self.forcing is not None:
             self.forcing.end_step(dt)
-            if self.dem is None:
+            if self.dem is None and self.forcing.moving:
                 self.forcing.move(dt)
         if self.dem is not None:
             hf = self.forcing.motion_force if self.forcing is not None else None

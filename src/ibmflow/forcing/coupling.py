@@ -52,13 +52,19 @@ class ParticleCoupling:
         hooks.append(self._hook)
 
     # --- per step --------------------------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        """Whether any particle moves (a scene of fixed particles has no rigid-body update)."""
+        return bool(np.any(self.state.constraint != FIXED))
+
     def begin_step(self) -> None:
         st, g = self.state, self.grid
-        sp = np.array(g.spacing)
-        self.origin = geo.box_origins(st.position, sp, self.B)
-        geo.volume_fractions(st.position, st.radius, self.origin, sp, self.B, self.alpha)
-        self.scheme.update_geometry(st, self.origin, self.alpha, self.B)
-        self._regroup()
+        if self.moving or self._grouped_at is None:  # fixed particles: geometry once
+            sp = np.array(g.spacing)
+            self.origin = geo.box_origins(st.position, sp, self.B)
+            geo.volume_fractions(st.position, st.radius, self.origin, sp, self.B, self.alpha)
+            self.scheme.update_geometry(st, self.origin, self.alpha, self.B)
+            self._regroup()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
         if self.scheme.inside_fluid:
