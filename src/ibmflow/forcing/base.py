@@ -21,7 +21,6 @@ import numpy as np
 from pydantic import Field
 
 from ibmflow.config.base import Model
-from ibmflow.forcing import geometry as geo
 
 # Uhlmann (2005): explicit coupling goes unstable below about this particle/fluid density ratio
 EXPLICIT_DENSITY_LIMIT = 1.2

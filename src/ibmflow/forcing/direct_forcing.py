@@ -17,7 +17,6 @@ import numpy as np
 from numba import prange
 from pydantic import Field
 
-from ibmflow.config.base import Model
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import wrap_index
 from ibmflow.forcing.kernels import KERNELS, SUPPORT, weights_1d

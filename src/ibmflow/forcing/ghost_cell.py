@@ -16,7 +16,7 @@ from typing import Literal
 
 import numba as nb
 import numpy as np
-from ibmflow.config.base import Model
+from numba import prange
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import wrap_index
 from ibmflow.registry import REGISTRIES
@@ -27,87 +27,98 @@ def _upper(c, a, cells, periodic):
     return cells[a] - (1 if (c == a and not periodic[a]) else 0)
 
 
-@nb.njit(cache=True, nogil=True)
-def build_nodes(position, radius, origin, spacing, periodic, cells, B, count_only,
+@nb.njit(cache=True, nogil=True, parallel=True)
+def build_nodes(position, radius, origin, spacing, periodic, cells, B, count_only, start,
                 node, comp, part, rel, rib, sten, sw, sin):
-    """Classify box nodes; with count_only return the number of forced nodes, else fill arrays.
+    """Classify box nodes, particles in parallel; with count_only return the number of forced
+    nodes per particle, else fill the arrays from each particle's ``start`` offset.
 
     rib[n] is the boundary point relative to the centre (zero for interior nodes, whose sw is -1).
     """
-    n = 0
+    counts = np.zeros(position.shape[0], dtype=np.int64)
+    for p in prange(position.shape[0]):
+        counts[p] = _particle_nodes(p, position, radius, origin, spacing, periodic, cells, B,
+                                    count_only, start[p] if not count_only else 0,
+                                    node, comp, part, rel, rib, sten, sw, sin)
+    return counts
+
+
+@nb.njit(cache=True, nogil=True)
+def _particle_nodes(p, position, radius, origin, spacing, periodic, cells, B, count_only, n,
+                    node, comp, part, rel, rib, sten, sw, sin):
+    n0 = n
     x = np.empty(3)
     idx = np.empty(3, dtype=np.int64)
     s0 = np.empty(3, dtype=np.int64)
     t = np.empty(3)
-    for p in range(position.shape[0]):
-        r = radius[p]
-        for c in range(3):
-            for i in range(B):
-                for j in range(B):
-                    for k in range(B):
-                        b = (i, j, k)
-                        ok = True
+    r = radius[p]
+    for c in range(3):
+        for i in range(B):
+            for j in range(B):
+                for k in range(B):
+                    b = (i, j, k)
+                    ok = True
+                    for a in range(3):
+                        U = origin[p, c, a] + b[a]
+                        x[a] = (U + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
+                        idx[a] = wrap_index(U, cells[a], periodic[a], _upper(c, a, cells, periodic))
+                        if idx[a] < 0:
+                            ok = False
+                    d = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+                    if not ok or d >= r:
+                        continue
+                    if not count_only:
                         for a in range(3):
-                            U = origin[p, c, a] + b[a]
-                            x[a] = (U + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
-                            idx[a] = wrap_index(U, cells[a], periodic[a], _upper(c, a, cells, periodic))
-                            if idx[a] < 0:
-                                ok = False
-                        d = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
-                        if not ok or d >= r:
-                            continue
-                        if not count_only:
+                            node[n, a] = idx[a]
+                            rel[n, a] = x[a]
+                        comp[n] = c
+                        part[n] = p
+                        depth = r - d
+                        ghost = False
+                        for a in range(3):
+                            for sgn in (-1.0, 1.0):
+                                dn = 0.0
+                                for e in range(3):
+                                    xe = x[e] + (sgn * spacing[a] if e == a else 0.0)
+                                    dn += xe * xe
+                                if dn >= r * r:
+                                    ghost = True
+                        if not ghost or d == 0.0:
+                            sw[n, 0] = -1.0  # interior node: rigid-body velocity
+                        else:
                             for a in range(3):
-                                node[n, a] = idx[a]
-                                rel[n, a] = x[a]
-                            comp[n] = c
-                            part[n] = p
-                            depth = r - d
-                            ghost = False
+                                rib[n, a] = x[a] * r / d
+                            # mirror point, absolute (unwrapped) coordinates
+                            m = 0
                             for a in range(3):
-                                for sgn in (-1.0, 1.0):
-                                    dn = 0.0
-                                    for e in range(3):
-                                        xe = x[e] + (sgn * spacing[a] if e == a else 0.0)
-                                        dn += xe * xe
-                                    if dn >= r * r:
-                                        ghost = True
-                            if not ghost or d == 0.0:
-                                sw[n, 0] = -1.0  # interior node: rigid-body velocity
-                            else:
-                                for a in range(3):
-                                    rib[n, a] = x[a] * r / d
-                                # mirror point, absolute (unwrapped) coordinates
-                                m = 0
-                                for a in range(3):
-                                    xm = position[p, a] + x[a] * (r + depth) / d
-                                    s = xm / spacing[a] - (0.0 if c == a else -0.5)
-                                    s0[a] = int(np.floor(s))
-                                    t[a] = s - s0[a]
-                                for di in range(2):
-                                    for dj in range(2):
-                                        for dk in range(2):
-                                            o = (di, dj, dk)
-                                            wgt = 1.0
-                                            dd = 0.0
-                                            valid = True
-                                            for a in range(3):
-                                                Ua = s0[a] + o[a]
-                                                wgt *= t[a] if o[a] == 1 else 1.0 - t[a]
-                                                xa = (Ua + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
-                                                dd += xa * xa
-                                                ia = wrap_index(Ua, cells[a], periodic[a],
-                                                                _upper(c, a, cells, periodic))
-                                                if ia < 0:
-                                                    valid = False
-                                                    ia = 1
-                                                sten[n, m, a] = ia
-                                            sw[n, m] = wgt
-                                            # inside the body or outside the domain: boundary value
-                                            sin[n, m] = (np.sqrt(dd) < r) or not valid
-                                            m += 1
-                        n += 1
-    return n
+                                xm = position[p, a] + x[a] * (r + depth) / d
+                                s = xm / spacing[a] - (0.0 if c == a else -0.5)
+                                s0[a] = int(np.floor(s))
+                                t[a] = s - s0[a]
+                            for di in range(2):
+                                for dj in range(2):
+                                    for dk in range(2):
+                                        o = (di, dj, dk)
+                                        wgt = 1.0
+                                        dd = 0.0
+                                        valid = True
+                                        for a in range(3):
+                                            Ua = s0[a] + o[a]
+                                            wgt *= t[a] if o[a] == 1 else 1.0 - t[a]
+                                            xa = (Ua + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
+                                            dd += xa * xa
+                                            ia = wrap_index(Ua, cells[a], periodic[a],
+                                                            _upper(c, a, cells, periodic))
+                                            if ia < 0:
+                                                valid = False
+                                                ia = 1
+                                            sten[n, m, a] = ia
+                                        sw[n, m] = wgt
+                                        # inside the body or outside the domain: boundary value
+                                        sin[n, m] = (np.sqrt(dd) < r) or not valid
+                                        m += 1
+                    n += 1
+    return n - n0
 
 
 @nb.njit(cache=True, nogil=True)
@@ -169,8 +180,10 @@ class GhostCell(ForcingScheme):
                 np.array(g.cells), B)
         z3i, z1i, z3, z8 = (np.zeros((0, 3), np.int64), np.zeros(0, np.int64), np.zeros((0, 3)),
                             np.zeros((0, 8)))
-        n = build_nodes(*args, True, z3i, z1i, z1i, z3, z3, np.zeros((0, 8, 3), np.int64), z8,
-                        np.zeros((0, 8), np.bool_))
+        counts = build_nodes(*args, True, z1i, z3i, z1i, z1i, z3, z3,
+                             np.zeros((0, 8, 3), np.int64), z8, np.zeros((0, 8), np.bool_))
+        start = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64)
+        n = int(counts.sum())
         self.node = np.zeros((n, 3), np.int64)
         self.comp = np.zeros(n, np.int64)
         self.part = np.zeros(n, np.int64)
@@ -179,8 +192,8 @@ class GhostCell(ForcingScheme):
         self.sten = np.zeros((n, 8, 3), np.int64)
         self.sw = np.zeros((n, 8))
         self.sin = np.zeros((n, 8), np.bool_)
-        build_nodes(*args, False, self.node, self.comp, self.part, self.rel, self.rib, self.sten,
-                    self.sw, self.sin)
+        build_nodes(*args, False, start, self.node, self.comp, self.part, self.rel, self.rib,
+                    self.sten, self.sw, self.sin)
 
     def apply(self, fields, state, adt, groups):
         n = len(state)

@@ -14,7 +14,6 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from ibmflow.config.base import Model
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import wrap_index
 from ibmflow.registry import REGISTRIES
