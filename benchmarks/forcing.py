@@ -3,7 +3,7 @@
 1. Cost per particle per step at 10 and 16 cells per diameter: 8 free spheres on a 2x2x2 lattice
    in a periodic box of 8 diameters per side (80^3 and 128^3 cells), step time with particles
    minus the bare fluid step on the same grid, divided by 8.
-2. The issue's case: 400 free spheres (radius 1 um, density ratio 1.05, in water) at random
+2. The issue's case: 400 free spheres (diameter 1 um, density ratio 1.05, in water) at random
    positions, 10 cells per diameter, a 120^3 periodic grid (phi = 0.12), flow driven at 1 mm/s:
    overhead of each scheme over the bare fluid step, and where the time goes (per-step geometry:
    boxes, volume fractions and the scheme's markers or ghost nodes; forcing inside the three RK
@@ -110,7 +110,7 @@ def per_particle(cpd: int, steps: int, threads: int) -> None:
 
 def many(steps: int, threads: int) -> None:
     cpd, cells = 10, 120
-    radius = 1e-6
+    radius = 0.5e-6  # 1 um spheres (the seed's a is the diameter)
     length = cells * 2 * radius / cpd
     grp = {"kind": "random", "count": 400, "radius": radius, "density": 1.05 * 998, "seed": 1}
     sims = {"bare": build(scene(cells, length, None, None), threads)}
@@ -119,7 +119,7 @@ def many(steps: int, threads: int) -> None:
     phi = 400 * 4 / 3 * np.pi * radius**3 / length**3
     med = time_steps(sims, steps)
     bare = med["bare"]
-    print(f"\n400 free spheres, radius 1 um, {cpd} cells per diameter, {cells}^3 grid, phi = {phi:.3f}, "
+    print(f"\n400 free spheres, diameter 1 um, {cpd} cells per diameter, {cells}^3 grid, phi = {phi:.3f}, "
           f"{threads} thread(s): bare fluid step {bare * 1e3:.0f} ms "
           f"({bare / cells**3 * 1e9:.1f} ns/cell)")
     for k in SCHEMES:

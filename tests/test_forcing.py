@@ -210,3 +210,16 @@ def test_stages_assembled_only_when_needed(monkeypatch):
         "time.steps=4", "time.end=null", "domain.cells=[10,10,16]"]), 1)
     sim.run()
     assert calls["move"] == 4
+
+
+def test_duct_lift_lateral_fixed_sphere():
+    # seed ch. 5: the sphere keeps its cross-section position (lateral velocity zero every step),
+    # moves along the flow and rotates; the lateral force is reported (no exact answer to match)
+    sim = run("duct_lift", "domain.cells=25", "time.end=0.3", "time.steady_tolerance=null")
+    st = sim.particles
+    assert st.position[0, 1] == 0.5 and st.position[0, 2] == 0.3
+    assert np.all(st.velocity[0, 1:] == 0.0)
+    assert 0.5 < st.velocity[0, 0] < 2.2  # between rest and the duct's centreline velocity
+    ref = reference(sim)
+    assert np.isfinite(ref["lift_z"]) and np.isfinite(ref["f_L_z"])
+    assert ref["reynolds_bulk"] == pytest.approx(20.0, rel=1e-6)  # u_b D / nu = 1 x 1 / 0.05

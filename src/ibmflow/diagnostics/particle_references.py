@@ -175,7 +175,9 @@ class DuctLiftReference:
         u_max = float(np.max(np.abs(g.interior(sim.fluid.velocity[flow]))))
         rho = sim.scene.fluid.density
         out = {"position": st.position[0].tolist(), "u_max": u_max,
-               "reynolds": rho * u_max * d_h / sim.scene.fluid.viscosity}
+               "reynolds_max": rho * u_max * d_h / sim.scene.fluid.viscosity,
+               "reynolds_bulk": rho * float(np.mean(g.interior(sim.fluid.velocity[flow]))) * d_h
+               / sim.scene.fluid.viscosity}
         for w in walls:
             ax = "xyz"[w]
             out[f"lift_{ax}"] = float(F[w])
