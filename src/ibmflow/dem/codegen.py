@@ -45,7 +45,8 @@ def _source(models: list[type]) -> str:
     offset = 0
     for q, cls in enumerate(models):
         lines.append(f"from {cls.__module__} import {cls.__qualname__} as _Model{q}")
-        lines.append(f"_pair{q} = _Model{q}.pair")
+        # inlined into the loop (a call passing arrays costs reference counting per pair)
+        lines.append(f"_pair{q} = njit(inline='always')(getattr(_Model{q}.pair, 'py_func', _Model{q}.pair))")
         calls.append(
             f"    a, b, c = _pair{q}(P[{q}], h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, {offset})\n"
             "    fx += a\n    fy += b\n    fz += c")
@@ -54,7 +55,7 @@ def _source(models: list[type]) -> str:
     lines.append(f"HISTORY_SIZE = {offset}")
     lines.append("")
     lines.append("")
-    lines.append("@njit(cache=True)")
+    lines.append("@njit(cache=True, inline='always')")
     lines.append("def pair_force(P, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k):")
     lines.append("    fx = 0.0\n    fy = 0.0\n    fz = 0.0")
     lines.extend(calls)

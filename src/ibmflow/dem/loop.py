@@ -7,6 +7,11 @@ not move; lateral-fixed ones keep only their flow-axis velocity component. The V
 (pairs within the interaction reach plus a skin) is rebuilt when a particle has moved more than
 half the skin; contact history is carried across rebuilds by pair key.
 
+One sweep over the particles per sub-step does the closing kick of the previous sub-step and
+the opening kick of this one (the same force, so the same numbers as two sweeps), the drift, the
+predicted velocity, the largest speed and the wall forces (which start the force sums); then one
+sweep over the pairs adds the pair forces.
+
 This file is read as text by ``ibmflow.dem.codegen``; the names below are placeholders that the
 generated module redefines.
 """
@@ -17,144 +22,307 @@ import numpy as np
 from numba import njit
 
 from ibmflow.dem.history import remap_history
-from ibmflow.particles.neighbours import candidate_pairs, min_image
+from ibmflow.particles.neighbours import neighbour_rows
 
 HAS_MODELS = False
 pair_force = None
 
 
+@njit(cache=True, inline="always")
+def near(d, length, periodic):
+    """Minimum image of a difference of two wrapped coordinates (|d| < length)."""
+    if periodic:
+        if d > 0.5 * length:
+            d -= length
+        elif d < -0.5 * length:
+            d += length
+    return d
+
+
 @njit(cache=True)
-def evaluate(pos, vel, omg, radius, invm, P, lengths, periodic, walls, wall_vel, pairs, hist,
-             wall_hist, cut, dt, fc, tc):
-    """Contact forces and torques of every listed pair and every wall into fc, tc."""
+def _wall_force(P, wl, h, ri, mass, vx, vy, vz, wx, wy, wz, wall_vel, wall_hist, k, dt):
+    """Force and torque of wall wl (2 axis + side) at gap h on a sphere of radius ri moving at
+    (vx, vy, vz), spinning at (wx, wy, wz)."""
+    a = wl // 2
+    sgn = 1.0 - 2.0 * (wl % 2)  # normal from the wall into the box
+    nx = sgn if a == 0 else 0.0
+    ny = sgn if a == 1 else 0.0
+    nz = sgn if a == 2 else 0.0
+    wx *= ri
+    wy *= ri
+    wz *= ri
+    ux = vx - wall_vel[wl, 0] - (wy * nz - wz * ny)
+    uy = vy - wall_vel[wl, 1] - (wz * nx - wx * nz)
+    uz = vz - wall_vel[wl, 2] - (wx * ny - wy * nx)
+    fx, fy, fz = pair_force(P, h, nx, ny, nz, ux, uy, uz, ri, mass, dt, wall_hist, k)
+    return fx, fy, fz, -ri * (ny * fz - nz * fy), -ri * (nz * fx - nx * fz), -ri * (nx * fy - ny * fx)
+
+
+@njit(cache=True)
+def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall_hist, cut, dt,
+                 fc, tc):
+    """Set fc[i], tc[i] to the forces of the walls on sphere i (zero if none reaches it).
+
+    The same as the wall part of ``_sweep``, which inlines it (a call with this many array
+    arguments per particle costs more than the work). Sphere i's history with walls[w] is row
+    i * len(walls) + w of wall_hist."""
+    fx = fy = fz = tx = ty = tz = 0.0
+    ri = radius[i]
+    nw = walls.shape[0]
+    for w in range(nw):
+        wl = walls[w]
+        a = wl // 2
+        gap = (pos[i, a] - ri) if wl % 2 == 0 else (lengths[a] - pos[i, a] - ri)
+        k = i * nw + w
+        if gap > cut:
+            for q in range(wall_hist.shape[1]):
+                if wall_hist[k, q] != 0.0:
+                    wall_hist[k, q] = 0.0
+            continue
+        gx, gy, gz, sx, sy, sz = _wall_force(P, wl, gap, ri, 1.0 / invm[i], vp[i, 0], vp[i, 1],
+                                             vp[i, 2], wp[i, 0], wp[i, 1], wp[i, 2], wall_vel,
+                                             wall_hist, k, dt)
+        fx += gx
+        fy += gy
+        fz += gz
+        tx += sx
+        ty += sy
+        tz += sz
+    fc[i, 0] = fx
+    fc[i, 1] = fy
+    fc[i, 2] = fz
+    tc[i, 0] = tx
+    tc[i, 1] = ty
+    tc[i, 2] = tz
+
+
+@njit(cache=True)
+def _pair_forces(pos, vel, omg, radius, invm, P, lengths, periodic, pairs, rows, hist, cut, dt,
+                 fc, tc):
+    """Add the force and torque of every listed pair within reach to fc, tc.
+
+    The pairs of sphere i are pairs[rows[i]:rows[i + 1]] (a half list, j > i); i's sums are
+    kept in registers over its row."""
+    lx, ly, lz = lengths[0], lengths[1], lengths[2]
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    nh = hist.shape[1]
+    for i in range(pos.shape[0]):
+        m0 = rows[i]
+        m1 = rows[i + 1]
+        if m0 == m1:
+            continue
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        uxi, uyi, uzi = vel[i, 0], vel[i, 1], vel[i, 2]
+        ri = radius[i]
+        oxi, oyi, ozi = ri * omg[i, 0], ri * omg[i, 1], ri * omg[i, 2]
+        mi = invm[i]
+        sfx = sfy = sfz = 0.0
+        scx = scy = scz = 0.0
+        for m in range(m0, m1):
+            j = pairs[m, 1]
+            wi = mi + invm[j]
+            if wi == 0.0:
+                continue
+            dx = near(xi - pos[j, 0], lx, px)
+            dy = near(yi - pos[j, 1], ly, py)
+            dz = near(zi - pos[j, 2], lz, pz)
+            rj = radius[j]
+            reach = ri + rj + cut
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > reach * reach:
+                for q in range(nh):
+                    hist[m, q] = 0.0
+                continue
+            dist = math.sqrt(d2)
+            inv = 1.0 / dist
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
+            wx = oxi + rj * omg[j, 0]
+            wy = oyi + rj * omg[j, 1]
+            wz = ozi + rj * omg[j, 2]
+            vx = uxi - vel[j, 0] - (wy * nz - wz * ny)
+            vy = uyi - vel[j, 1] - (wz * nx - wx * nz)
+            vz = uzi - vel[j, 2] - (wx * ny - wy * nx)
+            fx, fy, fz = pair_force(P, dist - ri - rj, nx, ny, nz, vx, vy, vz,
+                                    ri * rj / (ri + rj), 1.0 / wi, dt, hist, m)
+            sfx += fx
+            sfy += fy
+            sfz += fz
+            fc[j, 0] -= fx
+            fc[j, 1] -= fy
+            fc[j, 2] -= fz
+            # torques -r n x F on both spheres (seed eq. 87)
+            cx = ny * fz - nz * fy
+            cy = nz * fx - nx * fz
+            cz = nx * fy - ny * fx
+            scx += cx
+            scy += cy
+            scz += cz
+            tc[j, 0] -= rj * cx
+            tc[j, 1] -= rj * cy
+            tc[j, 2] -= rj * cz
+        fc[i, 0] += sfx
+        fc[i, 1] += sfy
+        fc[i, 2] += sfz
+        tc[i, 0] -= ri * scx
+        tc[i, 1] -= ri * scy
+        tc[i, 2] -= ri * scz
+
+
+@njit(cache=True)
+def evaluate(pos, vel, omg, radius, invm, P, lengths, periodic, walls, wall_vel, pairs, rows,
+             hist, wall_hist, cut, dt, fc, tc):
+    """Contact forces and torques of every wall and every listed pair into fc, tc."""
     fc[:] = 0.0
     tc[:] = 0.0
     if not HAS_MODELS:
         return
-    for m in range(pairs.shape[0]):
-        i = pairs[m, 0]
-        j = pairs[m, 1]
-        wi = invm[i] + invm[j]
-        if wi == 0.0:
-            continue
-        dx = min_image(pos[i, 0] - pos[j, 0], lengths[0], periodic[0])
-        dy = min_image(pos[i, 1] - pos[j, 1], lengths[1], periodic[1])
-        dz = min_image(pos[i, 2] - pos[j, 2], lengths[2], periodic[2])
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        ri = radius[i]
-        rj = radius[j]
-        h = dist - ri - rj
-        if h > cut:
-            for q in range(hist.shape[1]):
-                hist[m, q] = 0.0
-            continue
-        nx = dx / dist
-        ny = dy / dist
-        nz = dz / dist
-        wx = ri * omg[i, 0] + rj * omg[j, 0]
-        wy = ri * omg[i, 1] + rj * omg[j, 1]
-        wz = ri * omg[i, 2] + rj * omg[j, 2]
-        vx = vel[i, 0] - vel[j, 0] - (wy * nz - wz * ny)
-        vy = vel[i, 1] - vel[j, 1] - (wz * nx - wx * nz)
-        vz = vel[i, 2] - vel[j, 2] - (wx * ny - wy * nx)
-        fx, fy, fz = pair_force(P, h, nx, ny, nz, vx, vy, vz, ri * rj / (ri + rj), 1.0 / wi, dt,
-                                hist, m)
-        fc[i, 0] += fx
-        fc[i, 1] += fy
-        fc[i, 2] += fz
-        fc[j, 0] -= fx
-        fc[j, 1] -= fy
-        fc[j, 2] -= fz
-        # torques -r n x F on both spheres (seed eq. 87)
-        cx = ny * fz - nz * fy
-        cy = nz * fx - nx * fz
-        cz = nx * fy - ny * fx
-        tc[i, 0] -= ri * cx
-        tc[i, 1] -= ri * cy
-        tc[i, 2] -= ri * cz
-        tc[j, 0] -= rj * cx
-        tc[j, 1] -= rj * cy
-        tc[j, 2] -= rj * cz
-    for w in range(walls.shape[0]):
-        a = walls[w] // 2
-        side = walls[w] % 2
-        sgn = 1.0 - 2.0 * side  # normal from the wall into the box
-        for i in range(pos.shape[0]):
-            if invm[i] == 0.0:
-                continue
-            ri = radius[i]
-            h = (pos[i, a] - ri) if side == 0 else (lengths[a] - pos[i, a] - ri)
-            k = 6 * i + walls[w]
-            if h > cut:
-                for q in range(wall_hist.shape[1]):
-                    wall_hist[k, q] = 0.0
-                continue
-            nx = sgn if a == 0 else 0.0
-            ny = sgn if a == 1 else 0.0
-            nz = sgn if a == 2 else 0.0
-            wx = ri * omg[i, 0]
-            wy = ri * omg[i, 1]
-            wz = ri * omg[i, 2]
-            vx = vel[i, 0] - wall_vel[walls[w], 0] - (wy * nz - wz * ny)
-            vy = vel[i, 1] - wall_vel[walls[w], 1] - (wz * nx - wx * nz)
-            vz = vel[i, 2] - wall_vel[walls[w], 2] - (wx * ny - wy * nx)
-            fx, fy, fz = pair_force(P, h, nx, ny, nz, vx, vy, vz, ri, 1.0 / invm[i], dt,
-                                    wall_hist, k)
-            fc[i, 0] += fx
-            fc[i, 1] += fy
-            fc[i, 2] += fz
-            tc[i, 0] -= ri * (ny * fz - nz * fy)
-            tc[i, 1] -= ri * (nz * fx - nx * fz)
-            tc[i, 2] -= ri * (nx * fy - ny * fx)
+    for i in range(pos.shape[0]):
+        if invm[i] != 0.0:
+            _wall_forces(i, pos, vel, omg, radius, invm, P, lengths, walls, wall_vel, wall_hist,
+                         cut, dt, fc, tc)
+    _pair_forces(pos, vel, omg, radius, invm, P, lengths, periodic, pairs, rows, hist, cut, dt,
+                 fc, tc)
 
 
 @njit(cache=True)
-def _kick(vel, omg, fc, tc, fext, text, invm, invi, constraint, flow_axis, half_dt, out_v, out_w):
-    for i in range(vel.shape[0]):
-        if constraint[i] == 1:
+def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext, P,
+           lengths, periodic, walls, wall_vel, wall_hist, cut, fc, tc, vp, wp):
+    """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces.
+
+    aext, bext: external linear and angular accelerations, one row per sphere or one for all.
+    Returns the largest squared drift speed."""
+    h = 0.5 * dt
+    v2max = 0.0
+    nw = walls.shape[0]
+    one = aext.shape[0] == 1
+    for i in range(pos.shape[0]):
+        con = constraint[i]
+        if con == 1:
+            for a in range(3):
+                vp[i, a] = vel[i, a]
+                wp[i, a] = omg[i, a]
+            if HAS_MODELS:
+                fc[i, 0] = fc[i, 1] = fc[i, 2] = 0.0
+                tc[i, 0] = tc[i, 1] = tc[i, 2] = 0.0
             continue
+        mi = invm[i]
+        ii = invi[i]
+        e = 0 if one else i
+        v2 = 0.0
         for a in range(3):
-            out_v[i, a] = vel[i, a] + half_dt * (fc[i, a] + fext[i, a]) * invm[i]
-            out_w[i, a] = omg[i, a] + half_dt * (tc[i, a] + text[i, a]) * invi[i]
-        if constraint[i] == 2:
-            for a in range(3):
-                if a != flow_axis:
-                    out_v[i, a] = 0.0
+            ga = h * (fc[i, a] * mi + aext[e, a])
+            ta = h * (tc[i, a] * ii + bext[e, a])
+            v = vel[i, a]
+            w = omg[i, a]
+            if close:
+                v = v + ga
+                w = w + ta
+                if con == 2 and a != flow_axis:
+                    v = 0.0
+            v = v + ga
+            w = w + ta
+            if con == 2 and a != flow_axis:
+                v = 0.0
+            vel[i, a] = v
+            omg[i, a] = w
+            v2 += v * v
+            x = pos[i, a] + dt * v
+            la = lengths[a]
+            if periodic[a] and (x < 0.0 or x >= la):
+                x -= la * math.floor(x / la)
+            pos[i, a] = x
+            u = v + ga
+            if con == 2 and a != flow_axis:
+                u = 0.0
+            vp[i, a] = u
+            wp[i, a] = w + ta
+        v2max = max(v2max, v2)
+        if HAS_MODELS:  # wall forces start the force sums (_wall_forces, inlined)
+            fx = fy = fz = tx = ty = tz = 0.0
+            ri = radius[i]
+            for w in range(nw):
+                wl = walls[w]
+                a = wl // 2
+                gap = (pos[i, a] - ri) if wl % 2 == 0 else (lengths[a] - pos[i, a] - ri)
+                k = i * nw + w
+                if gap > cut:
+                    for q in range(wall_hist.shape[1]):
+                        if wall_hist[k, q] != 0.0:
+                            wall_hist[k, q] = 0.0
+                    continue
+                gx, gy, gz, sx, sy, sz = _wall_force(P, wl, gap, ri, 1.0 / mi, vp[i, 0],
+                                                     vp[i, 1], vp[i, 2], wp[i, 0], wp[i, 1],
+                                                     wp[i, 2], wall_vel, wall_hist, k, dt)
+                fx += gx
+                fy += gy
+                fz += gz
+                tx += sx
+                ty += sy
+                tz += sz
+            fc[i, 0] = fx
+            fc[i, 1] = fy
+            fc[i, 2] = fz
+            tc[i, 0] = tx
+            tc[i, 1] = ty
+            tc[i, 2] = tz
+    return v2max
 
 
 @njit(cache=True)
-def advance(nsub, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, fext, text, P,
-            lengths, periodic, walls, wall_vel, pairs, hist, wall_hist, ref_pos, skin, cut,
-            fc, tc, vp, wp):
-    """nsub velocity-Verlet sub-steps of dt; returns the (possibly rebuilt) pairs and history."""
+def _kick(vel, omg, fc, tc, aext, bext, invm, invi, constraint, flow_axis, half_dt):
+    one = aext.shape[0] == 1
+    for i in range(vel.shape[0]):
+        con = constraint[i]
+        if con == 1:
+            continue
+        e = 0 if one else i
+        for a in range(3):
+            v = vel[i, a] + half_dt * (fc[i, a] * invm[i] + aext[e, a])
+            vel[i, a] = 0.0 if (con == 2 and a != flow_axis) else v
+            omg[i, a] = omg[i, a] + half_dt * (tc[i, a] * invi[i] + bext[e, a])
+
+
+@njit(cache=True)
+def _max_displacement(pos, ref_pos, lengths, periodic):
+    d2max = 0.0
+    for i in range(pos.shape[0]):
+        d2 = 0.0
+        for a in range(3):
+            d = near(pos[i, a] - ref_pos[i, a], lengths[a], periodic[a])
+            d2 += d * d
+        d2max = max(d2max, d2)
+    return math.sqrt(d2max)
+
+
+@njit(cache=True)
+def advance(nsub, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext, P,
+            lengths, periodic, walls, wall_vel, pairs, rows, hist, wall_hist, ref_pos, skin, cut,
+            fc, tc, vp, wp, counters, track):
+    """nsub velocity-Verlet sub-steps of dt; returns the (possibly rebuilt) pairs, rows, history.
+
+    counters[0] counts the neighbour-list rebuilds. track[0] bounds the largest displacement
+    since the last rebuild (sum of dt max|v| over the steps); only when it passes skin/2 is
+    the displacement measured against ref_pos, and the list rebuilt if that passes too (the
+    same steps as measuring every step)."""
     n = pos.shape[0]
-    for _ in range(nsub):
-        _kick(vel, omg, fc, tc, fext, text, invm, invi, constraint, flow_axis, 0.5 * dt, vel, omg)
-        for i in range(n):
-            if constraint[i] == 1:
-                continue
-            for a in range(3):
-                x = pos[i, a] + dt * vel[i, a]
-                if periodic[a]:
-                    x -= lengths[a] * math.floor(x / lengths[a])
-                pos[i, a] = x
+    for step in range(nsub):
+        v2max = _sweep(step > 0, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis,
+                       aext, bext, P, lengths, periodic, walls, wall_vel, wall_hist, cut,
+                       fc, tc, vp, wp)
         if HAS_MODELS:
-            d2max = 0.0
-            for i in range(n):
-                d2 = 0.0
-                for a in range(3):
-                    d = min_image(pos[i, a] - ref_pos[i, a], lengths[a], periodic[a])
-                    d2 += d * d
-                d2max = max(d2max, d2)
-            if 4.0 * d2max > skin * skin:
-                new = candidate_pairs(pos, radius, lengths, periodic, cut + skin)
-                hist = remap_history(pairs, hist, new, n)
-                pairs = new
-                ref_pos[:] = pos
-            vp[:] = vel
-            wp[:] = omg
-            _kick(vel, omg, fc, tc, fext, text, invm, invi, constraint, flow_axis, 0.5 * dt, vp, wp)
-            evaluate(pos, vp, wp, radius, invm, P, lengths, periodic, walls, wall_vel, pairs, hist,
-                     wall_hist, cut, dt, fc, tc)
-        _kick(vel, omg, fc, tc, fext, text, invm, invi, constraint, flow_axis, 0.5 * dt, vel, omg)
-    return pairs, hist
+            track[0] += dt * math.sqrt(v2max)
+            if 2.0 * track[0] > skin:
+                track[0] = _max_displacement(pos, ref_pos, lengths, periodic)
+                if 2.0 * track[0] > skin:
+                    new, rows = neighbour_rows(pos, radius, lengths, periodic, cut + skin)
+                    hist = remap_history(pairs, hist, new, n)
+                    pairs = new
+                    ref_pos[:] = pos
+                    track[0] = 0.0
+                    counters[0] += 1
+            _pair_forces(pos, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
+                         dt, fc, tc)
+    _kick(vel, omg, fc, tc, aext, bext, invm, invi, constraint, flow_axis, 0.5 * dt)
+    return pairs, rows, hist

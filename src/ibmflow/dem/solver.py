@@ -69,9 +69,17 @@ class DemSolver:
         self._vp = np.zeros((n, 3))
         self._wp = np.zeros((n, 3))
         self.pairs = np.zeros((0, 2), np.int64)
+        self.rows = np.zeros(n + 1, np.int64)  # i's pairs: pairs[rows[i]:rows[i + 1]]
         self.hist = np.zeros((0, self.history_size))
-        self.wall_hist = np.zeros((6 * n, self.history_size))
+        self.wall_hist = np.zeros((n * len(self.walls), self.history_size))  # i * walls + w
+        for a in range(3):  # wrapped coordinates on periodic axes (the loop's minimum image)
+            if self.periodic[a] and n:
+                x = state.position[:, a]
+                out = (x < 0.0) | (x >= self.lengths[a])
+                x[out] -= self.lengths[a] * np.floor(x[out] / self.lengths[a])
         self.ref_pos = state.position.copy()
+        self._counters = np.zeros(1, np.int64)  # neighbour-list rebuilds inside advance
+        self._track = np.zeros(1)  # bound on the largest displacement since the last rebuild
         self.time = 0.0
         self.substeps = 0  # sub-steps taken by the last advance
         self.substeps_total = 0  # and by all advances, with their wall time (after the first)
@@ -108,6 +116,11 @@ class DemSolver:
         """t_c = pi sqrt(m*/k_n) of the stiffest model for the lightest pair (inf: no contacts)."""
         return self._dt_max * self.steps_per_contact
 
+    @property
+    def rebuilds(self) -> int:
+        """Neighbour-list rebuilds during the sub-steps so far."""
+        return int(self._counters[0])
+
     def substeps_for(self, dt_outer: float) -> int:
         return max(1, math.ceil(dt_outer / self._dt_max - 1e-9)) if math.isfinite(self._dt_max) else 1
 
@@ -122,6 +135,19 @@ class DemSolver:
             np.array(hydro_torque, dtype=np.float64).reshape(len(s), 3)
         return np.ascontiguousarray(fext), np.ascontiguousarray(text)
 
+    def _accelerations(self, fext, text) -> tuple[np.ndarray, np.ndarray]:
+        """fext / m and text / I, as one row when every free sphere has the same."""
+        free = self.state.constraint != FIXED
+        out = []
+        for f, inv in ((fext, self._invm), (text, self._invi)):
+            a = f * inv[:, None]
+            if not np.any(free):
+                a = np.zeros((1, 3))
+            elif np.all(a[free] == a[free][0]):
+                a = a[free][:1]
+            out.append(np.ascontiguousarray(a))
+        return out[0], out[1]
+
     def advance(self, dt_outer: float, hydro_force=None, hydro_torque=None) -> None:
         """Advance by dt_outer in equal sub-steps, hydrodynamic force and torque held constant."""
         s = self.state
@@ -131,12 +157,15 @@ class DemSolver:
             self.time += dt_outer
             return
         fext, text = self._external(hydro_force, hydro_torque)
+        aext, bext = self._accelerations(fext, text)
         t0 = _time.perf_counter()
-        self.pairs, self.hist = self._mod.advance(
+        self.pairs, self.rows, self.hist = self._mod.advance(
             nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, s.radius,
-            self._invm, self._invi, s.constraint, s.flow_axis, fext, text, self._P, self.lengths,
-            self.periodic, self.walls, self.wall_velocity, self.pairs, self.hist, self.wall_hist,
-            self.ref_pos, self.skin, self.cut, self._fc, self._tc, self._vp, self._wp)
+            self._invm, self._invi, s.constraint, s.flow_axis, aext, bext, self._P, self.lengths,
+            self.periodic, self.walls, self.wall_velocity, self.pairs, self.rows, self.hist,
+            self.wall_hist,
+            self.ref_pos, self.skin, self.cut, self._fc, self._tc, self._vp, self._wp,
+            self._counters, self._track)
         if self._advanced:  # the first call may compile or load the loop
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
@@ -147,9 +176,10 @@ class DemSolver:
 
     def _rebuild(self) -> None:
         from ibmflow.dem.history import remap_history
-        from ibmflow.particles.neighbours import candidate_pairs
+        from ibmflow.particles.neighbours import neighbour_rows
         s = self.state
-        new = candidate_pairs(s.position, s.radius, self.lengths, self.periodic, self.cut + self.skin)
+        new, self.rows = neighbour_rows(s.position, s.radius, self.lengths, self.periodic,
+                                        self.cut + self.skin)
         self.hist = remap_history(self.pairs, self.hist, new, len(s))
         self.pairs = new
         self.ref_pos[:] = s.position
@@ -158,7 +188,8 @@ class DemSolver:
         s = self.state
         self._mod.evaluate(s.position, s.velocity, s.angular_velocity, s.radius, self._invm,
                            self._P, self.lengths, self.periodic, self.walls, self.wall_velocity,
-                           self.pairs, hist, wall_hist, self.cut, dt, self._fc, self._tc)
+                           self.pairs, self.rows, hist, wall_hist, self.cut, dt, self._fc,
+                           self._tc)
 
     def _hold_constraints(self) -> None:
         s = self.state
@@ -196,6 +227,7 @@ class DemSolver:
         d = {f"particles/{k}": v for k, v in self.state.state_dict().items()}
         d.update({"pairs": self.pairs.copy(), "hist": self.hist.copy(),
                   "wall_hist": self.wall_hist.copy(), "ref_pos": self.ref_pos.copy(),
+                  "drift_bound": self._track.copy(),
                   "contact_force": self._fc.copy(), "contact_torque": self._tc.copy(),
                   "time": np.array(self.time)})
         return d
@@ -208,8 +240,12 @@ class DemSolver:
         for k in ParticleState.ARRAYS:
             getattr(self.state, k)[...] = getattr(s, k)
         self.pairs = np.ascontiguousarray(d["pairs"], dtype=np.int64).reshape(-1, 2)
+        from ibmflow.particles.neighbours import rows_of
+        self.rows = rows_of(self.pairs, len(self.state))
         self.hist = np.ascontiguousarray(d["hist"], dtype=np.float64).reshape(-1, self.history_size)
-        self.wall_hist[...] = d["wall_hist"]
+        self.wall_hist[...] = np.asarray(d["wall_hist"]).reshape(self.wall_hist.shape)
+        # without the bound, measure the displacement at the next sub-step
+        self._track[...] = d.get("drift_bound", np.inf)
         self.ref_pos[...] = d["ref_pos"]
         self._fc[...] = d["contact_force"]
         self._tc[...] = d["contact_torque"]

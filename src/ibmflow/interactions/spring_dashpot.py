@@ -38,7 +38,6 @@ def damping_factor(restitution: float) -> float:
 def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
     kn = p[0]
     kt = p[1]
-    cd = p[2]
     mu = p[3]
     vn = vx * nx + vy * ny + vz * nz
     d = -h  # overlap
@@ -51,7 +50,8 @@ def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c
             return 0.0, 0.0, 0.0
     # in-contact fraction of the kick window
     phi = 1.0 if d >= a else (d + a) / (2.0 * a)
-    fn = kn * max(d, 0.0) - cd * math.sqrt(meff * kn) * vn * phi  # (75), (79); > 0 repulsive
+    sm = math.sqrt(meff) * phi
+    fn = kn * max(d, 0.0) - p[4] * sm * vn  # (75), (79): eta_n = c sqrt(m* k_n); > 0 repulsive
     if d <= 0.0:
         return fn * nx, fn * ny, fn * nz
     vtx = vx - vn * nx
@@ -60,27 +60,28 @@ def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c
     sx = hist[k, c]
     sy = hist[k, c + 1]
     sz = hist[k, c + 2]
-    s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
+    s0 = sx * sx + sy * sy + sz * sz
     if s0 > 0.0:  # turn delta_t into the current tangent plane, keeping its length
         sn = sx * nx + sy * ny + sz * nz
         sx -= sn * nx
         sy -= sn * ny
         sz -= sn * nz
-        s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
+        s1 = sx * sx + sy * sy + sz * sz
         if s1 > 0.0:
-            sx *= s0 / s1
-            sy *= s0 / s1
-            sz *= s0 / s1
+            g = math.sqrt(s0 / s1)
+            sx *= g
+            sy *= g
+            sz *= g
     ux = sx + vtx * dt  # (83)
     uy = sy + vty * dt
     uz = sz + vtz * dt
-    et = cd * math.sqrt(meff * kt) * phi
+    et = p[5] * sm  # eta_t = c sqrt(m* k_t)
     ftx = -kt * ux - et * vtx  # (81), no slip
     fty = -kt * uy - et * vty
     ftz = -kt * uz - et * vtz
-    ft = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+    ft2 = ftx * ftx + fty * fty + ftz * ftz
     fmax = mu * abs(fn)
-    if ft > fmax:  # slip: -mu |F_n| t (81), (84); delta_t held (86)
+    if ft2 > fmax * fmax:  # slip: -mu |F_n| t (81), (84); delta_t held (86)
         vt = math.sqrt(vtx * vtx + vty * vty + vtz * vtz)
         if vt > 0.0:
             tx, ty, tz = vtx / vt, vty / vt, vtz / vt
@@ -117,8 +118,11 @@ class SpringDashpot(Interaction):
     @staticmethod
     def pack(params: "SpringDashpot.Params") -> np.ndarray:
         kt = params.normal_stiffness if params.tangential_stiffness is None else params.tangential_stiffness
-        return np.array([params.normal_stiffness, kt, damping_factor(params.restitution),
-                         params.friction], dtype=np.float64)
+        c = damping_factor(params.restitution)
+        # k_n, k_t, c, mu, c sqrt(k_n), c sqrt(k_t): eta = c sqrt(m* k) (79) as c sqrt(k) sqrt(m*)
+        return np.array([params.normal_stiffness, kt, c, params.friction,
+                         c * math.sqrt(params.normal_stiffness), c * math.sqrt(kt)],
+                        dtype=np.float64)
 
     @staticmethod
     def max_dt(params, meff, reff, steps_per_contact):

@@ -1,8 +1,11 @@
 """Cell-list neighbour search: candidate pairs whose surfaces are closer than a cutoff.
 
-Particles are binned into cells no smaller than 2 r_max + cutoff; each particle is compared with
-the particles of its own and the adjacent cells (minimum image on periodic axes), so the cost is
-linear in N. Pairs come out sorted by (i, j) with i < j, which the DEM uses to carry contact
+Particles are binned into cells no smaller than 2 r_max + cutoff and counting-sorted by cell, so
+that each cell, and each run of consecutive cells along the last axis, is a contiguous range of
+the sorted copy of the positions. Each particle is compared with the later particles (in that
+order) of its own and the adjacent cells (minimum image on periodic axes), which finds every pair
+once and keeps the cost linear in N. Pairs come out sorted by (i, j) with i < j, with the offsets
+of each i's run (compressed rows), which the DEM uses for its force loop and to carry contact
 history across rebuilds.
 """
 
@@ -11,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["candidate_pairs", "min_image"]
+__all__ = ["candidate_pairs", "neighbour_rows", "rows_of", "min_image"]
 
 
 @njit(cache=True)
@@ -21,17 +24,75 @@ def min_image(d, length, periodic):
     return d
 
 
+@njit(cache=True, inline="always")
+def _near(d, length):
+    """Minimum image of a difference of two coordinates in [0, length)."""
+    if d > 0.5 * length:
+        return d - length
+    if d < -0.5 * length:
+        return d + length
+    return d
+
+
 @njit(cache=True)
 def _axis_cells(length, size):
     return max(1, int(length / size))
 
 
 @njit(cache=True)
-def candidate_pairs(pos, radius, lengths, periodic, cutoff):
-    """(M, 2) int64 pairs i < j with |x_i - x_j| < r_i + r_j + cutoff, sorted by (i, j)."""
+def _offsets(nc, periodic):
+    """Distinct neighbour cells along one axis: row c holds count[c] cell indices."""
+    out = np.empty((nc, 3), np.int64)
+    count = np.zeros(nc, np.int64)
+    for c in range(nc):
+        for o in (-1, 0, 1):
+            a = c + o
+            if periodic:
+                a %= nc
+            elif a < 0 or a >= nc:
+                continue
+            dup = False
+            for q in range(count[c]):
+                if out[c, q] == a:
+                    dup = True
+            if not dup:
+                out[c, count[c]] = a
+                count[c] += 1
+    return out, count
+
+
+@njit(cache=True)
+def _segments(nc, periodic):
+    """Neighbour cells along the last axis as at most two runs [lo, hi) of cell indices per cell."""
+    seg = np.empty((nc, 2, 2), np.int64)
+    count = np.ones(nc, np.int64)
+    for c in range(nc):
+        lo, hi = c - 1, c + 2
+        if nc <= 3 and periodic:  # every cell of the row is a neighbour
+            seg[c, 0, 0], seg[c, 0, 1] = 0, nc
+        elif not periodic:
+            seg[c, 0, 0], seg[c, 0, 1] = max(lo, 0), min(hi, nc)
+        elif lo < 0:
+            seg[c, 0, 0], seg[c, 0, 1] = 0, hi
+            seg[c, 1, 0], seg[c, 1, 1] = nc - 1, nc
+            count[c] = 2
+        elif hi > nc:
+            seg[c, 0, 0], seg[c, 0, 1] = lo, nc
+            seg[c, 1, 0], seg[c, 1, 1] = 0, 1
+            count[c] = 2
+        else:
+            seg[c, 0, 0], seg[c, 0, 1] = lo, hi
+    return seg, count
+
+
+@njit(cache=True)
+def neighbour_rows(pos, radius, lengths, periodic, cutoff):
+    """Pairs i < j with |x_i - x_j| < r_i + r_j + cutoff, sorted by (i, j), as (pairs, rows):
+    pairs (M, 2) int64 and rows (N + 1) int64, i's pairs being pairs[rows[i]:rows[i + 1]]."""
     n = pos.shape[0]
+    rows = np.zeros(n + 1, np.int64)
     if n < 2:
-        return np.empty((0, 2), np.int64)
+        return np.empty((0, 2), np.int64), rows
     rmax = radius.max()
     size = 2.0 * rmax + cutoff
     nc = np.empty(3, np.int64)
@@ -67,69 +128,100 @@ def candidate_pairs(pos, radius, lengths, periodic, cutoff):
     for i in range(n):
         order[fill[cell[i]]] = i
         fill[cell[i]] += 1
-    # distinct neighbour offsets per axis (fewer than three cells: no double visits)
-    offs = np.zeros((3, 3), np.int64)
-    noff = np.zeros(3, np.int64)
-    for a in range(3):
-        if nc[a] == 1:
-            noff[a] = 1
-        elif nc[a] == 2 and periodic[a]:
-            offs[a, 1] = 1
-            noff[a] = 2
-        else:
-            offs[a, 0], offs[a, 1], offs[a, 2] = -1, 0, 1
-            noff[a] = 3
-    cap = 8 * n + 16
-    out = np.empty((cap, 2), np.int64)
+    xs = np.empty((n, 3))
+    rs = np.empty(n)
+    for s in range(n):  # sorted copy, wrapped into the box on periodic axes
+        for a in range(3):
+            x = pos[order[s], a]
+            if periodic[a] and (x < 0.0 or x >= lengths[a]):
+                x -= lengths[a] * np.floor(x / lengths[a])
+            xs[s, a] = x
+        rs[s] = radius[order[s]]
+    lx, ly, lz = lengths[0], lengths[1], lengths[2]
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    cap = 4 * n + 16
+    found = np.empty((cap, 2), np.int64)
     m = 0
-    for i in range(n):
-        m0 = m
-        ci = cell[i]
-        c2 = ci % nc[2]
-        c1 = (ci // nc[2]) % nc[1]
-        c0 = ci // (nc[1] * nc[2])
-        for o0 in range(noff[0]):
-            a0 = c0 + offs[0, o0]
-            if periodic[0]:
-                a0 %= nc[0]
-            elif a0 < 0 or a0 >= nc[0]:
-                continue
-            for o1 in range(noff[1]):
-                a1 = c1 + offs[1, o1]
-                if periodic[1]:
-                    a1 %= nc[1]
-                elif a1 < 0 or a1 >= nc[1]:
+    o0, n0 = _offsets(nc[0], px)
+    o1, n1 = _offsets(nc[1], py)
+    seg, n2 = _segments(nc[2], pz)
+    for c0 in range(nc[0]):
+        for c1 in range(nc[1]):
+            own = (c0 * nc[1] + c1) * nc[2]
+            for c2 in range(nc[2]):
+                s0, s1 = start[own + c2], start[own + c2 + 1]
+                if s0 == s1:
                     continue
-                for o2 in range(noff[2]):
-                    a2 = c2 + offs[2, o2]
-                    if periodic[2]:
-                        a2 %= nc[2]
-                    elif a2 < 0 or a2 >= nc[2]:
-                        continue
-                    cc = (a0 * nc[1] + a1) * nc[2] + a2
-                    for s in range(start[cc], start[cc + 1]):
-                        j = order[s]
-                        if j <= i:
+                for q0 in range(n0[c0]):
+                    for q1 in range(n1[c1]):
+                        base = (o0[c0, q0] * nc[1] + o1[c1, q1]) * nc[2]
+                        if base < own:  # a row entirely before this cell: found from its side
                             continue
-                        r2 = 0.0
-                        for a in range(3):
-                            d = min_image(pos[i, a] - pos[j, a], lengths[a], periodic[a])
-                            r2 += d * d
-                        rc = radius[i] + radius[j] + cutoff
-                        if r2 < rc * rc:
-                            if m == cap:
-                                cap *= 2
-                                bigger = np.empty((cap, 2), np.int64)
-                                bigger[:m] = out[:m]
-                                out = bigger
-                            out[m, 0] = i
-                            out[m, 1] = j
-                            m += 1
-        for q in range(m0 + 1, m):  # insertion sort of i's few partners: output sorted by (i, j)
+                        for q in range(n2[c2]):
+                            b0 = start[base + seg[c2, q, 0]]
+                            b1 = start[base + seg[c2, q, 1]]
+                            if b1 <= s0:
+                                continue
+                            for s in range(s0, s1):
+                                xi, yi, zi, ri = xs[s, 0], xs[s, 1], xs[s, 2], rs[s]
+                                for t in range(max(b0, s + 1), b1):
+                                    dx = xi - xs[t, 0]
+                                    dy = yi - xs[t, 1]
+                                    dz = zi - xs[t, 2]
+                                    if px:
+                                        dx = _near(dx, lx)
+                                    if py:
+                                        dy = _near(dy, ly)
+                                    if pz:
+                                        dz = _near(dz, lz)
+                                    rc = ri + rs[t] + cutoff
+                                    if dx * dx + dy * dy + dz * dz < rc * rc:
+                                        if m == cap:
+                                            cap *= 2
+                                            bigger = np.empty((cap, 2), np.int64)
+                                            bigger[:m] = found[:m]
+                                            found = bigger
+                                        i, j = order[s], order[t]
+                                        if i > j:
+                                            i, j = j, i
+                                        found[m, 0] = i
+                                        found[m, 1] = j
+                                        m += 1
+    # compressed rows by i, each row's partners sorted (insertion sort: a few per row)
+    for q in range(m):
+        rows[found[q, 0] + 1] += 1
+    for i in range(n):
+        rows[i + 1] += rows[i]
+    out = np.empty((m, 2), np.int64)
+    fill = rows[:-1].copy()
+    for q in range(m):
+        i = found[q, 0]
+        out[fill[i], 0] = i
+        out[fill[i], 1] = found[q, 1]
+        fill[i] += 1
+    for i in range(n):
+        for q in range(rows[i] + 1, rows[i + 1]):
             j = out[q, 1]
             p = q - 1
-            while p >= m0 and out[p, 1] > j:
+            while p >= rows[i] and out[p, 1] > j:
                 out[p + 1, 1] = out[p, 1]
                 p -= 1
             out[p + 1, 1] = j
-    return out[:m].copy()
+    return out, rows
+
+
+@njit(cache=True)
+def candidate_pairs(pos, radius, lengths, periodic, cutoff):
+    """(M, 2) int64 pairs i < j with |x_i - x_j| < r_i + r_j + cutoff, sorted by (i, j)."""
+    return neighbour_rows(pos, radius, lengths, periodic, cutoff)[0]
+
+
+@njit(cache=True)
+def rows_of(pairs, n):
+    """The row offsets of pairs sorted by i (as ``neighbour_rows`` returns them)."""
+    rows = np.zeros(n + 1, np.int64)
+    for q in range(pairs.shape[0]):
+        rows[pairs[q, 0] + 1] += 1
+    for i in range(n):
+        rows[i + 1] += rows[i]
+    return rows
