@@ -21,61 +21,90 @@ from ibmflow.registry import REGISTRIES
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
 
+@nb.njit(cache=True, nogil=True)
+def _particle_nodes(p, position, origin, spacing, periodic, cells, B, alpha, n, fill,
+                    node, comp, frac, rel):
+    """The box nodes of particle p with alpha > 0 (count, or fill from offset n)."""
+    n0 = n
+    for c in range(3):
+        for i in range(B):
+            I = wrap_index(origin[p, c, 0] + i, cells[0], periodic[0],
+                           cells[0] - (1 if (c == 0 and not periodic[0]) else 0))
+            if I < 0:
+                continue
+            for j in range(B):
+                J = wrap_index(origin[p, c, 1] + j, cells[1], periodic[1],
+                               cells[1] - (1 if (c == 1 and not periodic[1]) else 0))
+                if J < 0:
+                    continue
+                for k in range(B):
+                    a = alpha[p, c, i, j, k]
+                    if a == 0.0:
+                        continue
+                    K = wrap_index(origin[p, c, 2] + k, cells[2], periodic[2],
+                                   cells[2] - (1 if (c == 2 and not periodic[2]) else 0))
+                    if K < 0:
+                        continue
+                    if fill:
+                        node[n, 0] = I
+                        node[n, 1] = J
+                        node[n, 2] = K
+                        comp[n] = c
+                        frac[n] = a
+                        rel[n, 0] = (origin[p, c, 0] + i + (0.0 if c == 0 else -0.5)) * spacing[0] - position[p, 0]
+                        rel[n, 1] = (origin[p, c, 1] + j + (0.0 if c == 1 else -0.5)) * spacing[1] - position[p, 1]
+                        rel[n, 2] = (origin[p, c, 2] + k + (0.0 if c == 2 else -0.5)) * spacing[2] - position[p, 2]
+                    n += 1
+    return n - n0
+
+
 @nb.njit(**_JIT)
-def relax_to_solid(u, v, w, members, position, velocity, omega, origin, spacing, periodic, cells,
-                   B, alpha, force, torque):
-    """U <- U + alpha (u_s - U) on every box node of the particles in ``members``.
+def solid_nodes(position, origin, spacing, periodic, cells, B, alpha, fill, start,
+                node, comp, frac, rel):
+    """Per particle, in parallel: count (fill=False) or list (from ``start``) its solid nodes."""
+    counts = np.zeros(position.shape[0], dtype=np.int64)
+    for p in prange(position.shape[0]):
+        counts[p] = _particle_nodes(p, position, origin, spacing, periodic, cells, B, alpha,
+                                    start[p] if fill else 0, fill, node, comp, frac, rel)
+    return counts
+
+
+@nb.njit(**_JIT)
+def relax_to_solid(u, v, w, members, velocity, omega, start, node, comp, frac, rel, dV,
+                   force, torque):
+    """U <- U + alpha (u_s - U) on the solid nodes of the particles in ``members`` (seed eq. 68).
 
     Writes sum alpha (u_s - U) dV and sum r x alpha (u_s - U) dV (per unit density, times dt).
     """
-    dV = spacing[0] * spacing[1] * spacing[2]
     for m in prange(members.shape[0]):
         p = members[m]
         fs = np.zeros(3)
         ts = np.zeros(3)
-        for c in range(3):
+        for n in range(start[p], start[p + 1]):
+            c = comp[n]
             f = u if c == 0 else (v if c == 1 else w)
-            for i in range(B):
-                I = wrap_index(origin[p, c, 0] + i, cells[0], periodic[0],
-                               cells[0] - (1 if (c == 0 and not periodic[0]) else 0))
-                if I < 0:
-                    continue
-                rx = (origin[p, c, 0] + i + (0.0 if c == 0 else -0.5)) * spacing[0] - position[p, 0]
-                for j in range(B):
-                    J = wrap_index(origin[p, c, 1] + j, cells[1], periodic[1],
-                                   cells[1] - (1 if (c == 1 and not periodic[1]) else 0))
-                    if J < 0:
-                        continue
-                    ry = (origin[p, c, 1] + j + (0.0 if c == 1 else -0.5)) * spacing[1] - position[p, 1]
-                    for k in range(B):
-                        a = alpha[p, c, i, j, k]
-                        if a == 0.0:
-                            continue
-                        K = wrap_index(origin[p, c, 2] + k, cells[2], periodic[2],
-                                       cells[2] - (1 if (c == 2 and not periodic[2]) else 0))
-                        if K < 0:
-                            continue
-                        rz = (origin[p, c, 2] + k + (0.0 if c == 2 else -0.5)) * spacing[2] - position[p, 2]
-                        # rigid-body velocity component c at the node: u_p + omega x r
-                        if c == 0:
-                            us = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
-                        elif c == 1:
-                            us = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
-                        else:
-                            us = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
-                        df = a * (us - f[I, J, K])
-                        f[I, J, K] += df
-                        val = df * dV
-                        fs[c] += val
-                        if c == 0:
-                            ts[1] += rz * val
-                            ts[2] -= ry * val
-                        elif c == 1:
-                            ts[2] += rx * val
-                            ts[0] -= rz * val
-                        else:
-                            ts[0] += ry * val
-                            ts[1] -= rx * val
+            rx, ry, rz = rel[n, 0], rel[n, 1], rel[n, 2]
+            # rigid-body velocity component c at the node: u_p + omega x r (seed eq. 60)
+            if c == 0:
+                us = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
+            elif c == 1:
+                us = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
+            else:
+                us = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+            I, J, K = node[n, 0], node[n, 1], node[n, 2]
+            df = frac[n] * (us - f[I, J, K])
+            f[I, J, K] += df
+            val = df * dV
+            fs[c] += val
+            if c == 0:
+                ts[1] += rz * val
+                ts[2] -= ry * val
+            elif c == 1:
+                ts[2] += rx * val
+                ts[0] -= rz * val
+            else:
+                ts[0] += ry * val
+                ts[1] -= rx * val
         for d in range(3):
             force[p, d] = fs[d]
             torque[p, d] = ts[d]
@@ -91,7 +120,19 @@ class VolumeFraction(ForcingScheme):
         kind: Literal["volume_fraction"] = "volume_fraction"
 
     def update_geometry(self, state, origin, alpha, B) -> None:
-        self.origin, self.alpha, self.B = origin, alpha, B
+        g = self.grid
+        args = (state.position, origin, np.array(g.spacing), np.array(g.periodic),
+                np.array(g.cells), B, alpha)
+        e = np.zeros(0, np.int64)
+        counts = solid_nodes(*args, False, e, np.zeros((0, 3), np.int64), e, np.zeros(0),
+                             np.zeros((0, 3)))
+        self.start = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+        n = int(self.start[-1])
+        self.node = np.zeros((n, 3), np.int64)
+        self.comp = np.zeros(n, np.int64)
+        self.frac = np.zeros(n)
+        self.rel = np.zeros((n, 3))
+        solid_nodes(*args, True, self.start, self.node, self.comp, self.frac, self.rel)
 
     def apply(self, fields, state, adt, groups):
         g = self.grid
@@ -99,12 +140,9 @@ class VolumeFraction(ForcingScheme):
         force = np.zeros((n, 3))
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
-        per = np.array(g.periodic)
-        cells = np.array(g.cells)
-        sp = np.array(g.spacing)
         for members in groups:
-            relax_to_solid(*fields, members, state.position, state.velocity, state.angular_velocity,
-                           self.origin, sp, per, cells, self.B, self.alpha, fp, tp)
+            relax_to_solid(*fields, members, state.velocity, state.angular_velocity, self.start,
+                           self.node, self.comp, self.frac, self.rel, g.cell_volume, fp, tp)
             force[members] = fp[members]
             torque[members] = tp[members]
         return self.rho_f * force / adt, self.rho_f * torque / adt
