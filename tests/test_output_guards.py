@@ -56,6 +56,13 @@ def test_nan_stops_in_the_step_with_cell_position_and_step(monkeypatch, tmp_path
     state = assert_last_good(tmp_path, 2)
     assert str(tmp_path / "checkpoints" / "last_good.h5") in msg
     assert np.array_equal(state["fluid/u"], exc.last_good["fluid/u"])
+    # the last good state restarts: 4 more steps from it end where an unbroken run ends
+    monkeypatch.undo()
+    sim, _ = run_scene(scene, threads=1, out_dir=tmp_path / "again",
+                       restart=tmp_path / "checkpoints" / "last_good.h5")
+    ref, _ = run_scene(scene, threads=1)
+    for key, value in ref.state_dict().items():
+        assert np.array_equal(value, sim.state_dict()[key]), key
 
 
 def test_cfl_above_the_rk3_bound_stops_the_first_step(tmp_path, example):

@@ -20,6 +20,7 @@ from ibmflow.fluid import operators as ops
 from ibmflow.fluid.timestepper import (RK3_IMAG_BOUND, Drive, FluidSolver,
                                        viscous_dt_limit)
 from ibmflow.grid import Grid
+from ibmflow.output.guard import scan as guard_scan
 from ibmflow.registry import REGISTRIES
 
 
@@ -319,16 +320,22 @@ class Simulation:
         self._last_good = None
 
     def _keep_last_good(self) -> None:
-        """Copy the state into reused buffers (one memcpy per array, no allocation)."""
+        """Copy the state into reused buffers (one memcpy per array, no allocation).
+
+        The RK3 stage terms (``fluid/hold_*``) are kept as zeros, not copied: the first stage
+        weighs the previous step's term by zeta_1 = 0, so a restart from this state continues
+        the run all the same."""
         views = self._state_views()
         kept = self._last_good
         if kept is None:
-            self._last_good = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in views.items()}
-            return
+            self._last_good = kept = {}
         for k, v in views.items():
             old = kept.get(k)
-            if isinstance(v, np.ndarray) and isinstance(old, np.ndarray) and old.shape == v.shape \
-                    and old.dtype == v.dtype and v.ndim > 0:
+            if k.startswith("fluid/hold_"):
+                if old is None:
+                    kept[k] = np.zeros_like(v)
+            elif isinstance(v, np.ndarray) and isinstance(old, np.ndarray) \
+                    and old.shape == v.shape and old.dtype == v.dtype and v.ndim > 0:
                 np.copyto(old, v)
             else:
                 kept[k] = v.copy() if isinstance(v, np.ndarray) else v
@@ -346,8 +353,8 @@ class Simulation:
             if self.guard.keep_last_good:
                 self._keep_last_good()
             return
-        speeds = self.fluid.max_speeds()
-        if not all(math.isfinite(s) for s in speeds):
+        speeds, div, finite = guard_scan(self.fluid.velocity, self.grid.spacing)
+        if not finite:
             self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())
         h = self.grid.spacing
         rate = sum(s / hi for s, hi in zip(speeds, h))
@@ -365,8 +372,7 @@ class Simulation:
                 post = self.forcing is not None and self.forcing.scheme.stage == "post_projection"
                 threshold = None if post else 1e-6 * rate
         if threshold is not None:
-            div = self.fluid.max_divergence()
-            if not div <= threshold:  # catches NaN too
+            if not div <= threshold:
                 self._fail("divergence", f"max |div u| {div:.3g} 1/s exceeds the threshold "
                                          f"{threshold:.3g} 1/s", where=self._where_divergence())
         if self.guard.keep_last_good:

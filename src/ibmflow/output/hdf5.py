@@ -80,4 +80,5 @@ class Hdf5Writer:
         write_xdmf(self.xdmf, self.entries, self.cells, self.spacing)
 
     def close(self, sim, ok: bool) -> None:
-        pass
+        if ok:
+            self(sim)  # the final state, whatever the schedule
