@@ -35,3 +35,14 @@ def test_the_probe_sees_an_import(tmp_path):
     pytest.importorskip("matplotlib")
     res = run_probe("plot", str(tmp_path))
     assert res["code"] == 1 and "matplotlib" in res["modules"] and "rerun" not in res["modules"]
+
+
+def test_rerun_output_without_rerun_installed(tmp_path, example, monkeypatch, capsys):
+    from ibmflow.cli import main
+
+    monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun raises ImportError
+    code = main(["run", example("taylor_green.yaml"), "--set", "domain.cells=[16,16,2]",
+                 "--set", "time.steps=3", "--threads", "1", "--quiet", "--out", str(tmp_path),
+                 "--rerun", str(tmp_path / "x.rrd")])
+    assert code == 2
+    assert "pip install 'ibmflow[viz]'" in capsys.readouterr().err

@@ -87,6 +87,7 @@ def _print_summary(summary: dict, out: Path) -> None:
 def cmd_run(args) -> int:
     from ibmflow.config.loader import ConfigError
     from ibmflow.output.atomic import write_json
+    from ibmflow.output.rerun_stream import MissingExtra
     from ibmflow.simulation import InstabilityError, run_scene
 
     try:
@@ -107,6 +108,9 @@ def cmd_run(args) -> int:
     except InstabilityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
+    except MissingExtra as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     except (FileNotFoundError, ValueError) as exc:
         if args.restart is None:
             raise

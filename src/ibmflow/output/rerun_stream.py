@@ -22,6 +22,10 @@ from ibmflow.output.slices import field_plane, plane_image
 DEFAULT_CONNECT = "rerun+http://127.0.0.1:9876/proxy"
 
 
+class MissingExtra(ImportError):
+    """An output section needs an optional package that is not installed."""
+
+
 def parse_target(target: str) -> tuple[str, str | None]:
     """``spawn`` -> ('spawn', None); ``connect[=ADDR]`` -> ('connect', ADDR); else ('file', path)."""
     if target == "spawn":
@@ -34,7 +38,11 @@ def parse_target(target: str) -> tuple[str, str | None]:
 
 class RerunStream:
     def __init__(self, sim, cfg, target: str, out_dir: Path | None, cache, recording_id: str):
-        import rerun as rr
+        try:
+            import rerun as rr
+        except ImportError as exc:
+            raise MissingExtra(f"Rerun output needs rerun-sdk 0.41 (pip install 'ibmflow[viz]'): "
+                               f"{exc}") from exc
 
         self.rr = rr
         self.cfg = cfg
