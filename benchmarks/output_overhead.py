@@ -1,17 +1,14 @@
 """Cost of output: a 64^3 square duct run with Rerun (an .rrd file) and HDF5 snapshots every 100
 steps against the same run without an output section, in one process.
 
-Two figures:
+The variants run side by side in one process, alternating in chunks of a few steps (bare,
+output, output, bare, ...), so that the load of a busy machine, which changes over seconds,
+falls on all of them alike. Each variant's time is its setup (writers, initial state), its
+steps with their callbacks, and its close (final records, renaming the recording). Printed:
+each repeat's times, the overhead (median over repeats), and the part spent inside the writers.
 
-- end to end: wall time and CPU time (all threads of the process, Rerun's included) of whole
-  runs (setup of the writers, stepping, closing), interleaved (bare, output, bare, output, ...)
-  so a change in machine load hits both; the overhead is the median of the per-pair ratios. On a
-  busy machine the CPU time is the steadier of the two;
-- attributed: inside each output run, the time spent in the writers (initial state, scheduled
-  calls, close) against the rest of that run, which a busy machine disturbs much less.
-
-A third variant, guards relaxed (no divergence check, no copy of the last good state), shows
-what the always-on guards cost.
+A third variant, guards relaxed (no divergence threshold, no copy of the last good state),
+shows what the always-on guards cost.
 
     python benchmarks/output_overhead.py [--cells 64] [--steps 300] [--repeats 3] [--threads 1]
 """
@@ -36,27 +33,57 @@ VARIANTS = {
 }
 
 
-def timed_run(cells: int, steps: int, threads: int | None, extra, out: Path):
-    """(wall time of the run, of which in output writers, CPU time of the run)."""
-    scene = load_scene(ROOT / "examples" / "square_duct.yaml",
-                       [f"domain.cells=[{cells},{cells},{cells}]", f"time.steps={steps}",
-                        "time.steady_tolerance=null", *extra])
-    sim = Simulation(scene, threads)
-    c0, t0 = time.process_time(), time.perf_counter()
-    outputs = install_outputs(sim, scene.output, out)
-    spent = time.perf_counter() - t0
-    for cb in sim.callbacks:
-        def timed(s, f=cb.func):
-            nonlocal spent
-            t = time.perf_counter()
-            f(s)
-            spent += time.perf_counter() - t
-        cb.func = timed
-    sim.run()
-    t = time.perf_counter()
-    outputs.close(sim, True)
-    spent += time.perf_counter() - t
-    return time.perf_counter() - t0, spent, time.process_time() - c0
+class Run:
+    """One variant: a simulation with its writers, stepped a chunk at a time."""
+
+    def __init__(self, cells: int, steps: int, threads, extra, out: Path):
+        scene = load_scene(ROOT / "examples" / "square_duct.yaml",
+                           [f"domain.cells=[{cells},{cells},{cells}]", f"time.steps={steps}",
+                            "time.steady_tolerance=null", *extra])
+        self.sim = Simulation(scene, threads)
+        t0 = time.perf_counter()
+        self.outputs = install_outputs(self.sim, scene.output, out)
+        self.writers = self.elapsed = time.perf_counter() - t0
+        for cb in self.sim.callbacks:
+            cb.func = self._timed(cb.func)
+
+    def _timed(self, func):
+        def call(sim):
+            t0 = time.perf_counter()
+            func(sim)
+            self.writers += time.perf_counter() - t0
+        return call
+
+    def advance(self, n: int) -> None:
+        """n steps of Simulation.run's loop: step, then the callbacks that are due."""
+        sim = self.sim
+        t0 = time.perf_counter()
+        for _ in range(n):
+            if sim.finished():
+                break
+            sim.step()
+            for cb in sim.callbacks:
+                if cb.due(sim.step_count):
+                    cb.func(sim)
+        self.elapsed += time.perf_counter() - t0
+
+    def close(self) -> None:
+        t0 = time.perf_counter()
+        self.outputs.close(self.sim, True)
+        dt = time.perf_counter() - t0
+        self.elapsed += dt
+        self.writers += dt
+
+
+def one_repeat(args, names, tmp: Path, tag: str) -> dict[str, Run]:
+    runs = {n: Run(args.cells, args.steps, args.threads, VARIANTS[n], tmp / f"{n}_{tag}")
+            for n in names}
+    for chunk in range(-(-args.steps // args.chunk)):
+        for n in (names if chunk % 2 == 0 else names[::-1]):
+            runs[n].advance(args.chunk)
+    for r in runs.values():
+        r.close()
+    return runs
 
 
 def main() -> None:
@@ -64,44 +91,39 @@ def main() -> None:
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--chunk", type=int, default=10, help="steps per turn")
     ap.add_argument("--threads", type=int, default=None, help="default: all cores")
     ap.add_argument("--variants", default="bare,output,guards_relaxed")
     args = ap.parse_args()
     names = args.variants.split(",")
-    wall: dict[str, list[float]] = {n: [] for n in names}
-    cpu: dict[str, list[float]] = {n: [] for n in names}
-    attributed: list[float] = []
+    over: dict[str, list[float]] = {n: [] for n in names}
+    attributed = []
     with tempfile.TemporaryDirectory() as tmp:
-        for n in names:  # load kernels and rerun once, untimed
-            timed_run(args.cells, 3, args.threads, VARIANTS[n], Path(tmp) / f"warm_{n}")
+        warm = argparse.Namespace(**{**vars(args), "steps": 3})
+        one_repeat(warm, names, Path(tmp), "warm")  # load kernels and rerun, untimed
         for r in range(args.repeats):
+            runs = one_repeat(args, names, Path(tmp), str(r))
+            base = runs["bare"].elapsed
+            print(f"repeat {r}  " + "  ".join(f"{n} {runs[n].elapsed:6.2f} s" for n in names),
+                  flush=True)
             for n in names:
-                total, spent, used = timed_run(args.cells, args.steps, args.threads, VARIANTS[n],
-                                         Path(tmp) / f"{n}_{r}")
-                wall[n].append(total)
-                cpu[n].append(used)
-                line = f"repeat {r}  {n:15s} {total:8.2f} s wall {used:8.2f} s CPU"
-                if n == "output":
-                    attributed.append(spent / (total - spent))
-                    line += f"  (writers {spent:.2f} s)"
-                print(line, flush=True)
+                over[n].append(runs[n].elapsed / base - 1)
+            if "output" in runs:
+                out = runs["output"]
+                attributed.append(out.writers / (out.elapsed - out.writers))
         if "output" in names:
-            run = Path(tmp) / "output_0"
-            snaps = sorted((run / "snapshots").glob("snap_*.h5"))
+            folder = Path(tmp) / "output_0"
+            snaps = sorted((folder / "snapshots").glob("snap_*.h5"))
             print(f"output run: {len(snaps)} snapshots of {snaps[-1].stat().st_size / 1e6:.1f} MB, "
-                  f"a {(run / 'recording.rrd').stat().st_size / 1e6:.2f} MB recording")
+                  f"a {(folder / 'recording.rrd').stat().st_size / 1e6:.2f} MB recording")
     import numba
 
     print(f"grid {args.cells}^3 square duct, {args.steps} steps, {numba.get_num_threads()} "
-          f"thread(s), {args.repeats} interleaved repeats")
-    for n in names:
-        line = f"  {n:15s} median {statistics.median(wall[n]):7.2f} s wall {statistics.median(cpu[n]):7.2f} s CPU"
-        if n != "bare":
-            pw = statistics.median(t / b for t, b in zip(wall[n], wall["bare"]))
-            pc = statistics.median(t / b for t, b in zip(cpu[n], cpu["bare"]))
-            line += f"   end to end {100 * (pw - 1):+.1f} % wall, {100 * (pc - 1):+.1f} % CPU"
+          f"thread(s), {args.repeats} repeats, turns of {args.chunk} steps")
+    for n in names[1:] if names[0] == "bare" else names:
+        line = f"  {n:15s} overhead {100 * statistics.median(over[n]):+.1f} % (median of repeats)"
         if n == "output":
-            line += f", attributed {100 * statistics.median(attributed):.2f} %"
+            line += f", of which in the writers {100 * statistics.median(attributed):.1f} %"
         print(line)
 
 
