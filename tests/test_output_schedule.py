@@ -1,6 +1,5 @@
 """Schedules: every N steps, or at the first step past each multiple of a simulated time."""
 
-import math
 
 import pytest
 
