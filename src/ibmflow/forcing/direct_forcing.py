@@ -35,42 +35,45 @@ def sphere_markers(n: int) -> np.ndarray:
 
 
 @nb.njit(**_JIT)
-def force_markers(u, v, w, members, position, velocity, omega, mk_start, mk_dir, mk_r, mk_dv,
-                  spacing, periodic, cells, kind, force, torque):
+def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, kind, IDX, W):
+    """Per marker and component: wrapped node indices (-1 outside a wall) and kernel weights along
+    each axis, IDX[l, c, axis, :] and W[l, c, axis, :]; computed once per step (seed eqs. 41-43)."""
+    for p in prange(position.shape[0]):
+        idx = np.empty(4, dtype=np.int64)
+        w = np.empty(4)
+        for l in range(mk_start[p], mk_start[p + 1]):
+            for c in range(3):
+                for a in range(3):
+                    x = position[p, a] + mk_r[l] * mk_dir[l, a]
+                    n = weights_1d(x, spacing[a], 0.0 if c == a else -0.5, kind, idx, w)
+                    for m in range(n):
+                        IDX[l, c, a, m] = wrap_index(idx[m], cells[a], periodic[a],
+                                                     cells[a] - (1 if (c == a and not periodic[a]) else 0))
+                        W[l, c, a, m] = w[m]
+
+
+@nb.njit(**_JIT)
+def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, IDX, W,
+                  nx, h3, force, torque):
     """One forcing pass over the markers of ``members``; writes the impulse per unit density."""
-    h3 = spacing[0] * spacing[1] * spacing[2]
     for m in prange(members.shape[0]):
         p = members[m]
-        ix = np.empty(4, dtype=np.int64)
-        iy = np.empty(4, dtype=np.int64)
-        iz = np.empty(4, dtype=np.int64)
-        wx = np.empty(4)
-        wy = np.empty(4)
-        wz = np.empty(4)
         fs = np.zeros(3)
         ts = np.zeros(3)
         for l in range(mk_start[p], mk_start[p + 1]):
             r = mk_r[l]
             rx, ry, rz = r * mk_dir[l, 0], r * mk_dir[l, 1], r * mk_dir[l, 2]
-            X = position[p, 0] + rx
-            Y = position[p, 1] + ry
-            Z = position[p, 2] + rz
-            ud = (velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry,
-                  velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz,
-                  velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx)
             scale = mk_dv[l] / h3
             for c in range(3):
                 f = u if c == 0 else (v if c == 1 else w)
-                nx = weights_1d(X, spacing[0], 0.0 if c == 0 else -0.5, kind, ix, wx)
-                weights_1d(Y, spacing[1], 0.0 if c == 1 else -0.5, kind, iy, wy)
-                weights_1d(Z, spacing[2], 0.0 if c == 2 else -0.5, kind, iz, wz)
-                for a in range(nx):
-                    ix[a] = wrap_index(ix[a], cells[0], periodic[0],
-                                       cells[0] - (1 if (c == 0 and not periodic[0]) else 0))
-                    iy[a] = wrap_index(iy[a], cells[1], periodic[1],
-                                       cells[1] - (1 if (c == 1 and not periodic[1]) else 0))
-                    iz[a] = wrap_index(iz[a], cells[2], periodic[2],
-                                       cells[2] - (1 if (c == 2 and not periodic[2]) else 0))
+                if c == 0:
+                    ud = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
+                elif c == 1:
+                    ud = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
+                else:
+                    ud = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+                ix, iy, iz = IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2]
+                wx, wy, wz = W[l, c, 0], W[l, c, 1], W[l, c, 2]
                 U = 0.0
                 for a in range(nx):
                     if ix[a] < 0:
@@ -82,7 +85,7 @@ def force_markers(u, v, w, members, position, velocity, omega, mk_start, mk_dir,
                         for e in range(nx):
                             if iz[e] >= 0:
                                 U += wab * wz[e] * f[ix[a], iy[b], iz[e]]
-                dF = ud[c] - U  # dt * F_l (seed eq. 44)
+                dF = ud - U  # dt * F_l (seed eq. 44)
                 for a in range(nx):
                     if ix[a] < 0:
                         continue
@@ -130,8 +133,14 @@ class DirectForcing(ForcingScheme):
         self._radii = None
 
     def update_geometry(self, state, origin, alpha, B) -> None:
-        if self._radii is not None and np.array_equal(self._radii, state.radius):
-            return
+        if self._radii is None or not np.array_equal(self._radii, state.radius):
+            self._build_markers(state)
+        g = self.grid
+        marker_stencils(state.position, self.mk_start, self.mk_dir, self.mk_r, np.array(g.spacing),
+                        np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel],
+                        self.IDX, self.W)
+
+    def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)
         hm = self.params.marker_spacing * h
         starts, dirs, rs, dvs = [0], [], [], []
@@ -147,6 +156,9 @@ class DirectForcing(ForcingScheme):
         self.mk_r = np.concatenate(rs) if rs else np.zeros(0)
         self.mk_dv = np.concatenate(dvs) if dvs else np.zeros(0)
         self._radii = state.radius.copy()
+        nk = SUPPORT[self.params.kernel]
+        self.IDX = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
+        self.W = np.zeros((self.mk_r.size, 3, 3, nk))
 
     def apply(self, fields, state, adt, groups):
         g = self.grid
@@ -154,15 +166,12 @@ class DirectForcing(ForcingScheme):
         force = np.zeros((n, 3))
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
-        per = np.array(g.periodic)
-        cells = np.array(g.cells)
-        sp = np.array(g.spacing)
-        kind = KERNELS[self.params.kernel]
+        nx = SUPPORT[self.params.kernel]
         for _ in range(self.params.iterations):
             for members in groups:
-                force_markers(*fields, members, state.position, state.velocity,
-                              state.angular_velocity, self.mk_start, self.mk_dir, self.mk_r,
-                              self.mk_dv, sp, per, cells, kind, fp, tp)
+                force_markers(*fields, members, state.velocity, state.angular_velocity,
+                              self.mk_start, self.mk_dir, self.mk_r, self.mk_dv, self.IDX, self.W,
+                              nx, g.cell_volume, fp, tp)
                 force[members] += fp[members]
                 torque[members] += tp[members]
         return self.rho_f * force / adt, self.rho_f * torque / adt
