@@ -3,11 +3,20 @@
 Setups follow REFERENCES.md ('What peers cost'): monodisperse spheres (d = 1 um glass, k_n = 1 N/m,
 e = 0.9, mu = 0.3: spring-dashpot + tangential history + Coulomb friction), DEM step = contact
 time / 37, periodic box; a settled bed under gravity (a jittered, slightly compressed cubic stack
-on a floor wall, about 5 contacts per particle) and a dilute colliding gas (no gravity, phi = 0.1, speeds ~ 1 m/s), each with
-and without van der Waals (A = 0.1 zJ, h0 = 0.4 nm, outer range 10 nm); N = 400 and 10 000.
-Then the plugin path against a built-in of the same cost. The loop is single-threaded numba.
+of four layers on a floor wall let settle for 3000 steps, about 5 contacts per particle; at
+N = 10 000 the settled 400-sphere bed tiled 5 x 5) and a dilute colliding gas (no gravity, phi = 0.1,
+speeds ~ 1 m/s), each with and without van der Waals (A = 0.1 zJ, h0 = 0.4 nm, outer range
+10 nm); N = 400 and 10 000. Then the plugin path against the same model built in, and the
+Hertz-Mindlin plugin.
 
-    python benchmarks/dem.py [--quick]
+Every case is warmed up, its state saved, and each timing restarts from that state, so that all
+repeats (and both N) time the same physical interval: a dissipative gas cools as it runs, and an
+unequal number of steps per N would compare a hot gas with a cold one. The cases run
+round-robin in one process, so load from other programs spreads over all of them; the figures
+are the minimum over the rounds of the thread's CPU time per step (the median in brackets).
+The DEM loop is serial: one thread.
+
+    python benchmarks/dem.py [--quick] [--rounds N]
 
 LAMMPS (gran/hooke/history, 1 core, this machine kind): 0.147 us/particle/step for the settled
 bed at N = 10 000 (62 ns per contact); 0.044 for the dilute gas; 0.107 / 0.041 at N = 400.
@@ -17,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import sys
 import tempfile
 import textwrap
@@ -34,10 +44,12 @@ R, RHO = 0.5e-6, 2500.0
 CONTACT = SpringDashpot.Params(normal_stiffness=1.0, restitution=0.9, friction=0.3)
 VDW = VanDerWaals.Params(hamaker=1e-22, cutoff=4e-10, outer_range=1e-8)
 STEPS_PER_CONTACT = 37
+LAMMPS = {("settled bed", 10_000): 0.147, ("settled bed", 400): 0.107,
+          ("dilute gas", 10_000): 0.044, ("dilute gas", 400): 0.041}
 
 
 def settled_bed(n: int, rng):
-    side = max(2, round((n / 4) ** 0.5 * 1.0))  # about four layers... then fill
+    side = max(2, round((n / 4) ** 0.5))  # four layers
     layers = math.ceil(n / side**2)
     a = 2 * R * 0.9995
     idx = np.array(list(np.ndindex(side, side, layers)))[:n]
@@ -57,50 +69,96 @@ def dilute_gas(n: int, rng):
     return pos, [side] * 3, (True, True, True), (0.0, 0.0, 0.0)
 
 
-def make(setup, n, models, seed=0):
+_SETTLED: dict = {}
+
+
+def settled(models, steps=3000):
+    """The 400-sphere bed after ``steps`` sub-steps under gravity (kinetic energy down ~1e3)."""
+    key = tuple(m.model_dump_json() for m in models)
+    if key not in _SETTLED:
+        pos, lengths, periodic, g = settled_bed(400, np.random.default_rng(0))
+        s = ParticleState(pos, np.zeros((400, 3)), np.zeros((400, 3)), np.full(400, R),
+                          np.full(400, RHO), np.zeros(400, np.int64))
+        dem = DemSolver(s, models, lengths, periodic, gravity=g, steps_per_contact=STEPS_PER_CONTACT)
+        dem.advance(dem.contact_time() / STEPS_PER_CONTACT * steps * (1 - 1e-9))
+        _SETTLED[key] = (s.position.copy(), s.velocity.copy(), s.angular_velocity.copy(), lengths)
+    return _SETTLED[key]
+
+
+def make(setup, n, models, seed=0, shuffle=False):
+    """A solver for the setup; the settled bed of N = 400 k^2 tiles the settled 400-sphere bed
+    k x k times across the periodic axes (the same state per particle at every N)."""
     rng = np.random.default_rng(seed)
     pos, lengths, periodic, g = setup(n, rng)
     vel = rng.normal(0, 1.0, (n, 3)) if setup is dilute_gas else np.zeros((n, 3))
-    s = ParticleState(pos, vel, np.zeros((n, 3)), np.full(n, R), np.full(n, RHO), np.zeros(n, np.int64))
+    omg = np.zeros((n, 3))
+    if setup is settled_bed:
+        k = round((n / 400) ** 0.5)
+        assert 400 * k * k == n, "the settled bed takes N = 400 k^2"
+        p0, v0, w0, l0 = settled(models)
+        shift = np.array([(ix * l0[0], iy * l0[1], 0.0) for ix in range(k) for iy in range(k)])
+        pos = (shift[:, None, :] + p0[None]).reshape(n, 3)
+        vel, omg = np.tile(v0, (k * k, 1)), np.tile(w0, (k * k, 1))
+        lengths = [k * l0[0], k * l0[1], l0[2]]
+    if shuffle:  # particle order unrelated to position (as random placement leaves it)
+        p = np.random.default_rng(seed + 1).permutation(n)
+        pos, vel, omg = pos[p], vel[p], omg[p]
+    s = ParticleState(pos, vel, omg, np.full(n, R), np.full(n, RHO), np.zeros(n, np.int64))
     return DemSolver(s, models, lengths, periodic, gravity=g, steps_per_contact=STEPS_PER_CONTACT)
 
 
 def contacts(dem) -> float:
     """Contacts (overlapping pairs and sphere-wall contacts) in the current state."""
-    s = dem.state
-    p = dem.pairs
-    if len(p) == 0:
-        return 0.0
-    d = s.position[p[:, 0]] - s.position[p[:, 1]]
-    for a in range(3):
-        if dem.periodic[a]:
-            d[:, a] -= dem.lengths[a] * np.round(d[:, a] / dem.lengths[a])
-    wall = np.sum(s.position[:, 2] < s.radius) if not dem.periodic[2] else 0
-    return float(np.sum(np.sqrt((d**2).sum(1)) < 2 * R) + wall)
+    from ibmflow.dem.packing import contact_counts
+
+    pp, wall = contact_counts(dem)
+    return float(pp + wall), float(pp)
 
 
-def timed(dem, steps: int, repeats: int = 3) -> tuple[float, float]:
-    dt = dem.contact_time() / STEPS_PER_CONTACT
-    dem.advance(dt * 50)  # warm up, settle the jitter
-    best = math.inf
-    c = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        dem.advance(dt * steps * (1 - 1e-9))
-        best = min(best, time.perf_counter() - t)
-        assert dem.substeps == steps
-        c = contacts(dem)
-    return best / steps, c
+class Case:
+    """One setup, warmed up; ``time()`` restores the saved state and times ``steps`` sub-steps."""
+
+    def __init__(self, label, n, dem, steps):
+        self.label, self.n, self.dem, self.steps = label, n, dem, steps
+        self.dt = dem.contact_time() / STEPS_PER_CONTACT
+        dem.advance(self.dt * 50 * (1 - 1e-9))  # compile, settle the jitter
+        self.saved = {k: np.copy(v) for k, v in dem.state_dict().items()}
+        self.c, self.pp = contacts(dem)
+        self.times: list[float] = []
+        self.rebuilds = 0
+
+    def time(self) -> None:
+        self.dem.load_state_dict(self.saved)
+        r0 = self.dem.rebuilds
+        t = time.thread_time()
+        self.dem.advance(self.dt * self.steps * (1 - 1e-9))
+        self.times.append((time.thread_time() - t) / self.steps)
+        assert self.dem.substeps == self.steps
+        self.rebuilds = self.dem.rebuilds - r0
+
+    @property
+    def us(self) -> float:
+        return min(self.times) / self.n * 1e6
+
+    @property
+    def us_median(self) -> float:
+        return statistics.median(self.times) / self.n * 1e6
+
+    def row(self) -> str:
+        ns = min(self.times) / self.c * 1e9 if self.c > 0 else float("nan")
+        # coordination number 2 contacts / N (LAMMPS's "contacts per particle"), cost per contact
+        return (f"{self.label:<38s} {self.n:>6d} {2 * self.pp / self.n:>7.2f} {self.us:>9.3f} "
+                f"({self.us_median:.3f}) {ns:>9.1f} {100 * self.rebuilds / self.steps:>8.1f}")
 
 
-def row(name, n, dem, steps):
-    per_step, c = timed(dem, steps)
-    us = per_step / n * 1e6
-    ns = per_step / c * 1e9 if c > 0 else float("nan")
-    # coordination number 2 contacts / N (LAMMPS's "contacts per particle"), cost per contact
-    print(f"{name:<36s} {n:>6d} {2 * c / n:>9.2f} {us:>12.3f} {ns:>12.1f}")
-    return us
+def run_rounds(cases, rounds: int) -> None:
+    for _ in range(rounds):
+        for c in cases:
+            c.time()
 
+
+HEADER = (f"{'case':<38s} {'N':>6s} {'coord.':>7s} {'us/part/step (median)':>21s} "
+          f"{'ns/contact':>9s} {'rebuilds/100 steps':>8s}")
 
 COPY = textwrap.dedent('''
     from typing import Literal
@@ -120,22 +178,32 @@ COPY = textwrap.dedent('''
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    ap.add_argument("--quick", action="store_true", help="fewer steps and rounds (a smoke run)")
+    ap.add_argument("--rounds", type=int, default=None, help="timing rounds (default 9, quick 3)")
     args = ap.parse_args()
-    f = 0.2 if args.quick else 1.0
-    print("ibmflow DEM benchmark (single-threaded numba); dt = t_c / 37")
-    print(f"{'case':<36s} {'N':>6s} {'coord.':>9s} {'us/part/step':>12s} {'ns/contact':>12s}")
-    figures = {}
+    rounds = args.rounds or (3 if args.quick else 9)
+    steps = 60 if args.quick else 200
+    print(f"ibmflow DEM benchmark: dt = t_c / 37, {steps} steps per timing from a saved state, "
+          f"{rounds} rounds round-robin, thread CPU time, 1 thread (the DEM loop is serial)")
+    print(HEADER)
+    cases = []
     for setup, label in ((settled_bed, "settled bed"), (dilute_gas, "dilute gas")):
         for models, mlabel in (([CONTACT], ""), ([CONTACT, VDW], " + vdW")):
-            for n, steps in ((400, 4000), (10_000, 300)):
-                figures[(label + mlabel, n)] = row(label + mlabel, n, make(setup, n, models),
-                                                   max(20, int(steps * f)))
-    for label in ("settled bed", "dilute gas"):
-        r = figures[(label, 10_000)] / figures[(label, 400)]
+            for n in (400, 10_000):
+                cases.append(Case(label + mlabel, n, make(setup, n, models), steps))
+    cases.append(Case("settled bed, shuffled order", 10_000,
+                      make(settled_bed, 10_000, [CONTACT], shuffle=True), steps))
+    run_rounds(cases, rounds)
+    fig = {(c.label, c.n): c for c in cases}
+    for c in cases:
+        print(c.row())
+    for label in ("settled bed", "settled bed + vdW", "dilute gas", "dilute gas + vdW"):
+        r = fig[(label, 10_000)].us / fig[(label, 400)].us
         print(f"scaling {label}: cost per particle at 10 000 / at 400 = {r:.2f} (aim <= 1.5)")
-    print(f"settled bed, 10 000: {figures[('settled bed', 10_000)]:.3f} us/particle/step against "
-          f"LAMMPS 0.147 (ratio {figures[('settled bed', 10_000)] / 0.147:.2f})")
+    for key, ref in LAMMPS.items():
+        us = fig[key].us
+        print(f"{key[0]}, {key[1]}: {us:.3f} us/particle/step against LAMMPS {ref:.3f} "
+              f"(ratio {us / ref:.2f})")
 
     # plugin path: the built-in contact compiled from a module outside ibmflow, and Hertz-Mindlin
     tmp = Path(tempfile.mkdtemp())
@@ -144,22 +212,27 @@ def main() -> None:
     from bench_sd_plugin import SpringDashpotPlugin  # noqa: E402
 
     from ibmflow.registry import REGISTRIES
-    REGISTRIES["interactions"].entries()  # built-ins registered
-    n, steps = 10_000, max(20, int(300 * f))
-    args_sd = CONTACT.model_dump(exclude={"kind"})
-    t_builtin = row("settled bed, built-in spring_dashpot", n, make(settled_bed, n, [CONTACT]), steps)
     reg = REGISTRIES["interactions"]
+    reg.entries()  # built-ins registered
     reg._builtin.setdefault("sd_plugin", type(reg.entries()["spring_dashpot"])(
         "sd_plugin", SpringDashpotPlugin, "plugin (benchmark)"))
     reg.refresh()
-    t_plugin = row("settled bed, same model as plugin", n,
-                   make(settled_bed, n, [SpringDashpotPlugin.Params(**args_sd)]), steps)
-    print(f"plugin path / built-in: {t_plugin / t_builtin:.3f} (aim <= 1.2)")
+    n = 10_000
+    args_sd = CONTACT.model_dump(exclude={"kind"})
+    plug = [Case("settled bed, built-in spring_dashpot", n, make(settled_bed, n, [CONTACT]), steps),
+            Case("settled bed, same model as plugin", n,
+                 make(settled_bed, n, [SpringDashpotPlugin.Params(**args_sd)]), steps)]
     if "hertz_mindlin" in reg:
         hm = reg.get("hertz_mindlin").Params(youngs_modulus=3e5, restitution=0.9, friction=0.3,
                                              impact_velocity=1e-2)
-        t_h = row("settled bed, hertz_mindlin plugin", n, make(settled_bed, n, [hm]), steps)
-        print(f"hertz_mindlin plugin / spring_dashpot built-in: {t_h / t_builtin:.3f}")
+        plug.append(Case("settled bed, hertz_mindlin plugin", n, make(settled_bed, n, [hm]), steps))
+    run_rounds(plug, rounds)
+    print(HEADER)
+    for c in plug:
+        print(c.row())
+    print(f"plugin path / built-in: {plug[1].us / plug[0].us:.3f} (aim <= 1.2)")
+    if len(plug) > 2:
+        print(f"hertz_mindlin plugin / spring_dashpot built-in: {plug[2].us / plug[0].us:.3f}")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,16 @@ from ibmflow.particles.neighbours import neighbour_rows
 HAS_MODELS = False
 pair_force = None
 
+# The sweeps below allocate nothing: compiled without numba's reference counting, which
+# otherwise costs an atomic increment and decrement of each model's parameter array and of the
+# history per pair and model (numba's private option; ignored where it does not exist).
+try:
+    from numba.core.cpu import CPUTargetOptions
+
+    NO_REFCOUNT = {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
+except ImportError:  # pragma: no cover
+    NO_REFCOUNT = {}
+
 
 @njit(cache=True, inline="always")
 def near(d, length, periodic):
@@ -96,7 +106,7 @@ def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall
     tc[i, 2] = tz
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def _pair_forces(pos, vel, omg, radius, invm, P, lengths, periodic, pairs, rows, hist, cut, dt,
                  fc, tc):
     """Add the force and torque of every listed pair within reach to fc, tc.
@@ -186,7 +196,7 @@ def evaluate(pos, vel, omg, radius, invm, P, lengths, periodic, walls, wall_vel,
                  fc, tc)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext, P,
            lengths, periodic, walls, wall_vel, wall_hist, cut, fc, tc, vp, wp):
     """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces.
