@@ -119,3 +119,26 @@ def test_dry_settling_into_a_packing():
     d = s.position[pairs[:, 0]] - s.position[pairs[:, 1]]
     d[:, :2] -= 6e-6 * np.round(d[:, :2] / 6e-6)
     assert np.sqrt((d**2).sum(1)).min() > 2 * R * 0.98
+
+
+def test_particle_order_does_not_matter():
+    # the loop renumbers the spheres in cell order; given in another order, the same spheres
+    # follow the same trajectories (to rounding: sums in another order) and keep their indices
+    g = (0.0, 0.0, -1e6)
+    a = _bed()
+    p = np.random.default_rng(11).permutation(len(a))
+    b = ParticleState(a.position[p], a.velocity[p], a.angular_velocity[p], a.radius[p],
+                      a.density[p], a.constraint[p])
+    dem_a = DemSolver(a, [CONTACT], [6e-6] * 3, [True, True, False], gravity=g)
+    dem_b = DemSolver(b, [CONTACT], [6e-6] * 3, [True, True, False], gravity=g)
+    for _ in range(30):
+        dem_a.advance(1e-7)
+        dem_b.advance(1e-7)
+    assert dem_a.rebuilds > 8  # renumbered on the way
+    assert np.allclose(b.position, a.position[p], rtol=0, atol=1e-9 * R)
+    assert np.allclose(b.velocity, a.velocity[p], rtol=1e-6, atol=1e-9)
+    assert np.allclose(dem_b.contact_force()[0], dem_a.contact_force()[0][p], rtol=1e-6,
+                       atol=1e-12 * float(np.abs(dem_a.contact_force()[0]).max()))
+    # b's particle k is a's particle p[k]: the same Verlet list
+    assert {tuple(sorted(q)) for q in p[dem_b.pairs].tolist()} == set(map(tuple, dem_a.pairs.tolist()))
+    assert sorted(dem_a.perm.tolist()) == list(range(len(a)))

@@ -5,7 +5,9 @@ new positions with velocities predicted to the end of the step, v + dt/2 a_old (
 for the dashpot terms, where the half-step velocity alone is first order). Fixed particles do
 not move; lateral-fixed ones keep only their flow-axis velocity component. The Verlet list
 (pairs within the interaction reach plus a skin) is rebuilt when a particle has moved more than
-half the skin; contact history is carried across rebuilds by pair key.
+half the skin; contact history is carried across rebuilds by pair key. At every eighth rebuild
+(and the first) the spheres are renumbered in cell order, so that a sphere's neighbours lie
+near it in memory whatever order the particles came in.
 
 One sweep over the particles per sub-step does the closing kick of the previous sub-step and
 the opening kick of this one (the same force, so the same numbers as two sweeps), the drift, the
@@ -21,11 +23,14 @@ import math
 import numpy as np
 from numba import njit
 
-from ibmflow.dem.history import remap_history
-from ibmflow.particles.neighbours import neighbour_rows
+from ibmflow.dem.history import carry_history, remap_history
+from ibmflow.particles.neighbours import neighbour_rows, sorted_neighbours
 
 HAS_MODELS = False
 pair_force = None
+# renumber at every so many rebuilds: a rebuild comes when the fastest sphere has moved half
+# the skin, so the cell order of the others changes little in between
+RENUMBER_EVERY = 8
 
 # The sweeps below allocate nothing: compiled without numba's reference counting, which
 # otherwise costs an atomic increment and decrement of each model's parameter array and of the
@@ -307,32 +312,91 @@ def _max_displacement(pos, ref_pos, lengths, periodic):
 
 
 @njit(cache=True)
-def advance(nsub, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext, P,
-            lengths, periodic, walls, wall_vel, pairs, rows, hist, wall_hist, ref_pos, skin, cut,
-            fc, tc, vp, wp, counters, track):
+def _permute(a, order):
+    """a[s] = a[order[s]] along the first axis, in place."""
+    tmp = a.copy()
+    for s in range(order.shape[0]):
+        a[s] = tmp[order[s]]
+
+
+@njit(cache=True)
+def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, perm, aext,
+            bext, wall_hist, ref_pos, pairs, hist, lengths, periodic, reach):
+    """New Verlet list; with ``renumber``, the spheres renumbered in cell order first (so that
+    neighbours are near in memory): every per-sphere array is permuted alike, perm (number ->
+    particle) with them, and the contact history follows its pairs. Returns the pairs, rows
+    and history."""
+    n = x.shape[0]
+    if not renumber:
+        new, rows = neighbour_rows(x, radius, lengths, periodic, reach)
+        hist = remap_history(pairs, hist, new, n)
+        ref_pos[:] = x
+        return new, rows, hist
+    new, rows, order = sorted_neighbours(x, radius, lengths, periodic, reach)
+    rel = np.empty(n, np.int64)
+    for s in range(n):
+        rel[order[s]] = s
+    hist = carry_history(pairs, hist, rel, new, n)
+    for a in (x, v, w, fc, tc, vp, wp):
+        _permute(a, order)
+    for a in (radius, invm, invi):
+        _permute(a, order)
+    _permute(constraint, order)
+    _permute(perm, order)
+    if aext.shape[0] == n:
+        _permute(aext, order)
+    if bext.shape[0] == n:
+        _permute(bext, order)
+    if wall_hist.size > 0:
+        _permute(wall_hist.reshape((n, wall_hist.size // n)), order)
+    ref_pos[:] = x
+    return new, rows, hist
+
+
+@njit(cache=True)
+def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, invm, invi,
+            constraint, flow_axis, aext, bext, P, lengths, periodic, walls, wall_vel, pairs, rows,
+            hist, wall_hist, ref_pos, skin, cut, fc, tc, vp, wp, counters, track):
     """nsub velocity-Verlet sub-steps of dt; returns the (possibly rebuilt) pairs, rows, history.
 
-    counters[0] counts the neighbour-list rebuilds. track[0] bounds the largest displacement
-    since the last rebuild (sum of dt max|v| over the steps); only when it passes skin/2 is
-    the displacement measured against ref_pos, and the list rebuilt if that passes too (the
-    same steps as measuring every step)."""
-    n = pos.shape[0]
+    The sub-steps run on copies numbered in cell order (x, v, w, fc, tc and the per-sphere
+    constants; particle perm[k] is number k), gathered from pos_u, vel_u, omg_u at the start
+    and scattered back with the contact forces fc_u, tc_u at the end. counters[0] counts the
+    neighbour-list rebuilds, counters[1] those since the last renumbering. track[0] bounds the largest displacement since the last rebuild
+    (sum of dt max|v| over the steps); only when it passes skin/2 is the displacement measured
+    against ref_pos, and the list rebuilt if that passes too (the same steps as measuring every
+    step)."""
+    n = x.shape[0]
+    for k in range(n):
+        x[k] = pos_u[perm[k]]
+        v[k] = vel_u[perm[k]]
+        w[k] = omg_u[perm[k]]
     for step in range(nsub):
-        v2max = _sweep(step > 0, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis,
+        v2max = _sweep(step > 0, dt, x, v, w, radius, invm, invi, constraint, flow_axis,
                        aext, bext, P, lengths, periodic, walls, wall_vel, wall_hist, cut,
                        fc, tc, vp, wp)
         if HAS_MODELS:
             track[0] += dt * math.sqrt(v2max)
             if 2.0 * track[0] > skin:
-                track[0] = _max_displacement(pos, ref_pos, lengths, periodic)
+                track[0] = _max_displacement(x, ref_pos, lengths, periodic)
                 if 2.0 * track[0] > skin:
-                    new, rows = neighbour_rows(pos, radius, lengths, periodic, cut + skin)
-                    hist = remap_history(pairs, hist, new, n)
-                    pairs = new
-                    ref_pos[:] = pos
-                    track[0] = 0.0
                     counters[0] += 1
-            _pair_forces(pos, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
+                    counters[1] += 1
+                    renumber = counters[1] >= RENUMBER_EVERY
+                    if renumber:
+                        counters[1] = 0
+                    pairs, rows, hist = rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm,
+                                                invi, constraint, perm, aext, bext, wall_hist,
+                                                ref_pos, pairs, hist, lengths, periodic,
+                                                cut + skin)
+                    track[0] = 0.0
+            _pair_forces(x, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
                          dt, fc, tc)
-    _kick(vel, omg, fc, tc, aext, bext, invm, invi, constraint, flow_axis, 0.5 * dt)
+    _kick(v, w, fc, tc, aext, bext, invm, invi, constraint, flow_axis, 0.5 * dt)
+    for k in range(n):
+        pos_u[perm[k]] = x[k]
+        vel_u[perm[k]] = v[k]
+        omg_u[perm[k]] = w[k]
+        fc_u[perm[k]] = fc[k]
+        tc_u[perm[k]] = tc[k]
     return pairs, rows, hist

@@ -64,21 +64,30 @@ class DemSolver:
         mass = state.mass
         self._invm = np.where(state.constraint == FIXED, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))
         self._invi = np.where(state.constraint == FIXED, 0.0, 1.0 / np.where(mass > 0, state.inertia, 1.0))
-        self._fc = np.zeros((n, 3))
+        self._fc = np.zeros((n, 3))  # contact force and torque per particle
         self._tc = np.zeros((n, 3))
-        self._vp = np.zeros((n, 3))
-        self._wp = np.zeros((n, 3))
-        self.pairs = np.zeros((0, 2), np.int64)
-        self.rows = np.zeros(n + 1, np.int64)  # i's pairs: pairs[rows[i]:rows[i + 1]]
-        self.hist = np.zeros((0, self.history_size))
-        self.wall_hist = np.zeros((n * len(self.walls), self.history_size))  # i * walls + w
         for a in range(3):  # wrapped coordinates on periodic axes (the loop's minimum image)
             if self.periodic[a] and n:
                 x = state.position[:, a]
                 out = (x < 0.0) | (x >= self.lengths[a])
                 x[out] -= self.lengths[a] * np.floor(x[out] / self.lengths[a])
-        self.ref_pos = state.position.copy()
-        self._counters = np.zeros(1, np.int64)  # neighbour-list rebuilds inside advance
+        # The loop works on copies numbered in cell order (renumbered at each rebuild): particle
+        # perm[k] is number k. Pairs, rows, hist, wall_hist and ref_pos use these numbers.
+        self.perm = np.arange(n, dtype=np.int64)
+        self._x = state.position.copy()
+        self._v = state.velocity.copy()
+        self._w = state.angular_velocity.copy()
+        self._fci = np.zeros((n, 3))
+        self._tci = np.zeros((n, 3))
+        self._vp = np.zeros((n, 3))
+        self._wp = np.zeros((n, 3))
+        self._gather_constants()
+        self._pairs = np.zeros((0, 2), np.int64)
+        self.rows = np.zeros(n + 1, np.int64)  # number k's pairs: _pairs[rows[k]:rows[k + 1]]
+        self.hist = np.zeros((0, self.history_size))
+        self.wall_hist = np.zeros((n * len(self.walls), self.history_size))  # k * walls + w
+        self.ref_pos = self._x.copy()
+        self._counters = np.zeros(2, np.int64)  # rebuilds inside advance, and since renumbering
         self._track = np.zeros(1)  # bound on the largest displacement since the last rebuild
         self.time = 0.0
         self.substeps = 0  # sub-steps taken by the last advance
@@ -91,6 +100,19 @@ class DemSolver:
             self._rebuild()
             # forces of the initial state, history left untouched
             self._evaluate(self.hist.copy(), self.wall_hist.copy(), min(self._dt_max, 1.0))
+
+    def _gather_constants(self) -> None:
+        s, p = self.state, self.perm
+        self._ri = s.radius[p].copy()
+        self._invmi = self._invm[p].copy()
+        self._invii = self._invi[p].copy()
+        self._coni = s.constraint[p].copy()
+
+    @property
+    def pairs(self) -> np.ndarray:
+        """The Verlet list as particle indices (i < j), row m's history being hist[m]."""
+        q = self.perm[self._pairs]
+        return np.sort(q, axis=1) if len(q) else q.reshape(-1, 2)
 
     # ---- sub-step size ----------------------------------------------------------------------
     def _extremes(self) -> tuple[float, float]:
@@ -158,14 +180,18 @@ class DemSolver:
             return
         fext, text = self._external(hydro_force, hydro_torque)
         aext, bext = self._accelerations(fext, text)
+        if len(aext) > 1:
+            aext = aext[self.perm]
+        if len(bext) > 1:
+            bext = bext[self.perm]
         t0 = _time.perf_counter()
-        self.pairs, self.rows, self.hist = self._mod.advance(
-            nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, s.radius,
-            self._invm, self._invi, s.constraint, s.flow_axis, aext, bext, self._P, self.lengths,
-            self.periodic, self.walls, self.wall_velocity, self.pairs, self.rows, self.hist,
-            self.wall_hist,
-            self.ref_pos, self.skin, self.cut, self._fc, self._tc, self._vp, self._wp,
-            self._counters, self._track)
+        self._pairs, self.rows, self.hist = self._mod.advance(
+            nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, self._fc, self._tc,
+            self.perm, self._x, self._v, self._w, self._ri, self._invmi, self._invii, self._coni,
+            s.flow_axis, aext, bext, self._P, self.lengths, self.periodic, self.walls,
+            self.wall_velocity, self._pairs, self.rows, self.hist, self.wall_hist, self.ref_pos,
+            self.skin, self.cut, self._fci, self._tci, self._vp, self._wp, self._counters,
+            self._track)
         if self._advanced:  # the first call may compile or load the loop
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
@@ -175,21 +201,24 @@ class DemSolver:
         self.time += dt_outer
 
     def _rebuild(self) -> None:
-        from ibmflow.dem.history import remap_history
-        from ibmflow.particles.neighbours import neighbour_rows
         s = self.state
-        new, self.rows = neighbour_rows(s.position, s.radius, self.lengths, self.periodic,
-                                        self.cut + self.skin)
-        self.hist = remap_history(self.pairs, self.hist, new, len(s))
-        self.pairs = new
-        self.ref_pos[:] = s.position
+        self._x[...] = s.position[self.perm]
+        self._v[...] = s.velocity[self.perm]
+        self._w[...] = s.angular_velocity[self.perm]
+        z = np.zeros((1, 3))
+        self._pairs, self.rows, self.hist = self._mod.rebuild(
+            True, self._x, self._v, self._w, self._fci, self._tci, self._vp, self._wp, self._ri,
+            self._invmi, self._invii, self._coni, self.perm, z, z, self.wall_hist, self.ref_pos,
+            self._pairs, self.hist, self.lengths, self.periodic, self.cut + self.skin)
 
     def _evaluate(self, hist, wall_hist, dt) -> None:
-        s = self.state
-        self._mod.evaluate(s.position, s.velocity, s.angular_velocity, s.radius, self._invm,
-                           self._P, self.lengths, self.periodic, self.walls, self.wall_velocity,
-                           self.pairs, self.rows, hist, wall_hist, self.cut, dt, self._fc,
-                           self._tc)
+        """Forces of the state as it is (numbered copies current) into fc, tc."""
+        self._mod.evaluate(self._x, self._v, self._w, self._ri, self._invmi, self._P,
+                           self.lengths, self.periodic, self.walls, self.wall_velocity,
+                           self._pairs, self.rows, hist, wall_hist, self.cut, dt, self._fci,
+                           self._tci)
+        self._fc[self.perm] = self._fci
+        self._tc[self.perm] = self._tci
 
     def _hold_constraints(self) -> None:
         s = self.state
@@ -223,30 +252,41 @@ class DemSolver:
         return packing_summary(self)
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """Everything a restart needs to continue bitwise: particles, history, Verlet list."""
+        """Everything a restart needs to continue bitwise: particles, the numbering of the
+        loop's copies (perm), Verlet list and history in that numbering, forces."""
         d = {f"particles/{k}": v for k, v in self.state.state_dict().items()}
-        d.update({"pairs": self.pairs.copy(), "hist": self.hist.copy(),
+        d.update({"perm": self.perm.copy(), "pairs": self._pairs.copy(), "hist": self.hist.copy(),
                   "wall_hist": self.wall_hist.copy(), "ref_pos": self.ref_pos.copy(),
-                  "drift_bound": self._track.copy(),
+                  "drift_bound": self._track.copy(), "rebuilds": self._counters.copy(),
                   "contact_force": self._fc.copy(), "contact_torque": self._tc.copy(),
                   "time": np.array(self.time)})
         return d
 
     def load_state_dict(self, d) -> None:
+        from ibmflow.particles.neighbours import rows_of
+
         s = ParticleState.from_state_dict({k.split("/", 1)[1]: v for k, v in d.items()
                                            if k.startswith("particles/")})
-        if len(s) != len(self.state):
-            raise ValueError(f"checkpoint holds {len(s)} particles, this solver {len(self.state)}")
+        n = len(self.state)
+        if len(s) != n:
+            raise ValueError(f"checkpoint holds {len(s)} particles, this solver {n}")
         for k in ParticleState.ARRAYS:
             getattr(self.state, k)[...] = getattr(s, k)
-        self.pairs = np.ascontiguousarray(d["pairs"], dtype=np.int64).reshape(-1, 2)
-        from ibmflow.particles.neighbours import rows_of
-        self.rows = rows_of(self.pairs, len(self.state))
+        perm = np.asarray(d.get("perm", np.arange(n)), dtype=np.int64).reshape(n)
+        if not np.array_equal(np.sort(perm), np.arange(n)):
+            raise ValueError("checkpoint perm is not a permutation of the particles")
+        self.perm[...] = perm
+        self._gather_constants()
+        self._pairs = np.ascontiguousarray(d["pairs"], dtype=np.int64).reshape(-1, 2)
+        self.rows = rows_of(self._pairs, n)
         self.hist = np.ascontiguousarray(d["hist"], dtype=np.float64).reshape(-1, self.history_size)
         self.wall_hist[...] = np.asarray(d["wall_hist"]).reshape(self.wall_hist.shape)
         # without the bound, measure the displacement at the next sub-step
         self._track[...] = d.get("drift_bound", np.inf)
+        self._counters[...] = d.get("rebuilds", np.zeros(2, np.int64))
         self.ref_pos[...] = d["ref_pos"]
         self._fc[...] = d["contact_force"]
         self._tc[...] = d["contact_torque"]
+        self._fci[...] = self._fc[self.perm]
+        self._tci[...] = self._tc[self.perm]
         self.time = float(d["time"])

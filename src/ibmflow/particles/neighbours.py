@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["candidate_pairs", "neighbour_rows", "rows_of", "min_image"]
+__all__ = ["candidate_pairs", "neighbour_rows", "sorted_neighbours", "rows_of", "min_image"]
 
 
 @njit(cache=True)
@@ -89,10 +89,23 @@ def _segments(nc, periodic):
 def neighbour_rows(pos, radius, lengths, periodic, cutoff):
     """Pairs i < j with |x_i - x_j| < r_i + r_j + cutoff, sorted by (i, j), as (pairs, rows):
     pairs (M, 2) int64 and rows (N + 1) int64, i's pairs being pairs[rows[i]:rows[i + 1]]."""
+    pairs, rows, order = _search(pos, radius, lengths, periodic, cutoff, False)
+    return pairs, rows
+
+
+@njit(cache=True)
+def sorted_neighbours(pos, radius, lengths, periodic, cutoff):
+    """The cell order and the pairs numbered in it: (pairs, rows, order), particle order[s]
+    being number s; pairs and rows as ``neighbour_rows`` gives them for pos[order]."""
+    return _search(pos, radius, lengths, periodic, cutoff, True)
+
+
+@njit(cache=True)
+def _search(pos, radius, lengths, periodic, cutoff, renumber):
     n = pos.shape[0]
     rows = np.zeros(n + 1, np.int64)
     if n < 2:
-        return np.empty((0, 2), np.int64), rows
+        return np.empty((0, 2), np.int64), rows, np.arange(n)
     rmax = radius.max()
     size = 2.0 * rmax + cutoff
     nc = np.empty(3, np.int64)
@@ -181,7 +194,7 @@ def neighbour_rows(pos, radius, lengths, periodic, cutoff):
                                             bigger = np.empty((cap, 2), np.int64)
                                             bigger[:m] = found[:m]
                                             found = bigger
-                                        i, j = order[s], order[t]
+                                        i, j = (s, t) if renumber else (order[s], order[t])
                                         if i > j:
                                             i, j = j, i
                                         found[m, 0] = i
@@ -207,7 +220,7 @@ def neighbour_rows(pos, radius, lengths, periodic, cutoff):
                 out[p + 1, 1] = out[p, 1]
                 p -= 1
             out[p + 1, 1] = j
-    return out, rows
+    return out, rows, order
 
 
 @njit(cache=True)
