@@ -71,9 +71,21 @@ def volume_fractions(position, radius, origin, spacing, B, alpha):
                 for k in range(B + 1):
                     z = oz + (k - 0.5) * hz
                     phi[i, j, k] = np.sqrt(x * x + y * y + z * z) - r
+        # corners lie within half a cell diagonal of their node: beyond it alpha is 0 or 1 exactly
+        reach = 0.5 * np.sqrt(hx * hx + hy * hy + hz * hz)
         for i in range(B):
+            x = ox + i * hx
             for j in range(B):
+                y = oy + j * hy
                 for k in range(B):
+                    z = oz + k * hz
+                    d = np.sqrt(x * x + y * y + z * z) - r
+                    if d > reach:
+                        alpha[p, c, i, j, k] = 0.0
+                        continue
+                    if d < -reach:
+                        alpha[p, c, i, j, k] = 1.0
+                        continue
                     neg = 0.0
                     tot = 0.0
                     for di in range(2):

@@ -69,42 +69,57 @@ def solid_nodes(position, origin, spacing, periodic, cells, B, alpha, fill, star
     return counts
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _relax_component(f, c, p, lo, hi, velocity, omega, node, frac, rel, dV, fs, ts):
+    """Nodes lo..hi of particle p, all of component c (one array: no selection per node)."""
+    for n in range(lo, hi):
+        rx, ry, rz = rel[n, 0], rel[n, 1], rel[n, 2]
+        # rigid-body velocity component c at the node: u_p + omega x r (seed eq. 60)
+        if c == 0:
+            us = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
+        elif c == 1:
+            us = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
+        else:
+            us = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+        I, J, K = node[n, 0], node[n, 1], node[n, 2]
+        df = frac[n] * (us - f[I, J, K])
+        f[I, J, K] += df
+        val = df * dV
+        fs[c] += val
+        if c == 0:
+            ts[1] += rz * val
+            ts[2] -= ry * val
+        elif c == 1:
+            ts[2] += rx * val
+            ts[0] -= rz * val
+        else:
+            ts[0] += ry * val
+            ts[1] -= rx * val
+
+
 @nb.njit(**_JIT)
 def relax_to_solid(u, v, w, members, velocity, omega, start, node, comp, frac, rel, dV,
                    force, torque):
     """U <- U + alpha (u_s - U) on the solid nodes of the particles in ``members`` (seed eq. 68).
 
     Writes sum alpha (u_s - U) dV and sum r x alpha (u_s - U) dV (per unit density, times dt).
+    A particle's nodes are listed by component, so each component's run uses one array.
     """
     for m in prange(members.shape[0]):
         p = members[m]
         fs = np.zeros(3)
         ts = np.zeros(3)
-        for n in range(start[p], start[p + 1]):
-            c = comp[n]
-            f = u if c == 0 else (v if c == 1 else w)
-            rx, ry, rz = rel[n, 0], rel[n, 1], rel[n, 2]
-            # rigid-body velocity component c at the node: u_p + omega x r (seed eq. 60)
-            if c == 0:
-                us = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
-            elif c == 1:
-                us = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
-            else:
-                us = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
-            I, J, K = node[n, 0], node[n, 1], node[n, 2]
-            df = frac[n] * (us - f[I, J, K])
-            f[I, J, K] += df
-            val = df * dV
-            fs[c] += val
-            if c == 0:
-                ts[1] += rz * val
-                ts[2] -= ry * val
-            elif c == 1:
-                ts[2] += rx * val
-                ts[0] -= rz * val
-            else:
-                ts[0] += ry * val
-                ts[1] -= rx * val
+        lo = start[p]
+        hi = start[p + 1]
+        b1 = lo
+        while b1 < hi and comp[b1] == 0:
+            b1 += 1
+        b2 = b1
+        while b2 < hi and comp[b2] == 1:
+            b2 += 1
+        _relax_component(u, 0, p, lo, b1, velocity, omega, node, frac, rel, dV, fs, ts)
+        _relax_component(v, 1, p, b1, b2, velocity, omega, node, frac, rel, dV, fs, ts)
+        _relax_component(w, 2, p, b2, hi, velocity, omega, node, frac, rel, dV, fs, ts)
         for d in range(3):
             force[p, d] = fs[d]
             torque[p, d] = ts[d]
