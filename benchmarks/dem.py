@@ -4,10 +4,11 @@ Setups follow REFERENCES.md ('What peers cost'): monodisperse spheres (d = 1 um 
 e = 0.9, mu = 0.3: spring-dashpot + tangential history + Coulomb friction), DEM step = contact
 time / 37, periodic box; a settled bed under gravity (a jittered, slightly compressed cubic stack
 of four layers on a floor wall let settle for 3000 steps, about 5 contacts per particle; at
-N = 10 000 the settled 400-sphere bed tiled 5 x 5) and a dilute colliding gas (no gravity, phi = 0.1,
-speeds ~ 1 m/s), each with and without van der Waals (A = 0.1 zJ, h0 = 0.4 nm, outer range
-10 nm); N = 400 and 10 000. Then the plugin path against the same model built in, and the
-Hertz-Mindlin plugin.
+N = 10 000 the settled 400-sphere bed tiled 5 x 5) and a dilute colliding gas (no gravity,
+phi = 0.1, speeds ~ 1 m/s), each with and without van der Waals (A = 0.1 zJ, h0 = 0.4 nm, outer range
+10 nm); N = 400 and 10 000. A settled bed given in shuffled particle order checks that the loop's
+renumbering in cell order makes the input order irrelevant. Then the plugin path against the
+same model built in, and the Hertz-Mindlin plugin.
 
 Every case is warmed up, its state saved, and each timing restarts from that state, so that all
 repeats (and both N) time the same physical interval: a dissipative gas cools as it runs, and an
@@ -145,7 +146,8 @@ class Case:
         return statistics.median(self.times) / self.n * 1e6
 
     def row(self) -> str:
-        ns = min(self.times) / self.c * 1e9 if self.c > 0 else float("nan")
+        # per contact only where contacts carry the cost (not in the dilute gas)
+        ns = min(self.times) / self.c * 1e9 if self.c > 0.5 * self.n else float("nan")
         # coordination number 2 contacts / N (LAMMPS's "contacts per particle"), cost per contact
         return (f"{self.label:<38s} {self.n:>6d} {2 * self.pp / self.n:>7.2f} {self.us:>9.3f} "
                 f"({self.us_median:.3f}) {ns:>9.1f} {100 * self.rebuilds / self.steps:>8.1f}")
@@ -191,7 +193,7 @@ def main() -> None:
         for models, mlabel in (([CONTACT], ""), ([CONTACT, VDW], " + vdW")):
             for n in (400, 10_000):
                 cases.append(Case(label + mlabel, n, make(setup, n, models), steps))
-    cases.append(Case("settled bed, shuffled order", 10_000,
+    cases.append(Case("settled bed, shuffled input order", 10_000,
                       make(settled_bed, 10_000, [CONTACT], shuffle=True), steps))
     run_rounds(cases, rounds)
     fig = {(c.label, c.n): c for c in cases}

@@ -46,7 +46,8 @@ def _source(models: list[type]) -> str:
     for q, cls in enumerate(models):
         lines.append(f"from {cls.__module__} import {cls.__qualname__} as _Model{q}")
         # inlined into the loop (a call passing arrays costs reference counting per pair)
-        lines.append(f"_pair{q} = njit(inline='always')(getattr(_Model{q}.pair, 'py_func', _Model{q}.pair))")
+        lines.append(f"_pair{q} = njit(inline='always')("
+                     f"getattr(_Model{q}.pair, 'py_func', _Model{q}.pair))")
         calls.append(
             f"    a, b, c = _pair{q}(P[{q}], h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, {offset})\n"
             "    fx += a\n    fy += b\n    fz += c")

@@ -70,7 +70,8 @@ def _wall_force(P, wl, h, ri, mass, vx, vy, vz, wx, wy, wz, wall_vel, wall_hist,
     uy = vy - wall_vel[wl, 1] - (wz * nx - wx * nz)
     uz = vz - wall_vel[wl, 2] - (wx * ny - wy * nx)
     fx, fy, fz = pair_force(P, h, nx, ny, nz, ux, uy, uz, ri, mass, dt, wall_hist, k)
-    return fx, fy, fz, -ri * (ny * fz - nz * fy), -ri * (nz * fx - nx * fz), -ri * (nx * fy - ny * fx)
+    return (fx, fy, fz,
+            -ri * (ny * fz - nz * fy), -ri * (nz * fx - nx * fz), -ri * (nx * fy - ny * fx))
 
 
 @njit(cache=True)
@@ -362,10 +363,10 @@ def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, in
     The sub-steps run on copies numbered in cell order (x, v, w, fc, tc and the per-sphere
     constants; particle perm[k] is number k), gathered from pos_u, vel_u, omg_u at the start
     and scattered back with the contact forces fc_u, tc_u at the end. counters[0] counts the
-    neighbour-list rebuilds, counters[1] those since the last renumbering. track[0] bounds the largest displacement since the last rebuild
-    (sum of dt max|v| over the steps); only when it passes skin/2 is the displacement measured
-    against ref_pos, and the list rebuilt if that passes too (the same steps as measuring every
-    step)."""
+    neighbour-list rebuilds, counters[1] those since the last renumbering. track[0] bounds the
+    largest displacement since the last rebuild (sum of dt max|v| over the steps); only when it
+    passes skin/2 is the displacement measured against ref_pos, and the list rebuilt if that
+    passes too (the same steps as measuring every step)."""
     n = x.shape[0]
     for k in range(n):
         x[k] = pos_u[perm[k]]
