@@ -1,8 +1,9 @@
 """Cost of each immersed-boundary scheme: per particle per step, and over the bare fluid step.
 
 1. Cost per particle per step at 10 and 16 cells per diameter: 8 free spheres on a 2x2x2 lattice
-   in a periodic box of 8 diameters per side (80^3 and 128^3 cells), step time with particles
-   minus the bare fluid step on the same grid, divided by 8.
+   in a periodic box of 8 diameters per side (80^3 and 128^3 cells): the time spent in the
+   coupling (geometry, forcing, impulses, motion) divided by 8, and the step time difference to
+   the bare fluid step (noisier: a few per cent of a large step).
 2. The issue's case: 400 free spheres (diameter 1 um, density ratio 1.05, in water) at random
    positions, 10 cells per diameter, a 120^3 periodic grid (phi = 0.12), flow driven at 1 mm/s:
    overhead of each scheme over the bare fluid step, and where the time goes (per-step geometry:
@@ -104,8 +105,10 @@ def per_particle(cpd: int, steps: int, threads: int) -> None:
     print(f"\n{cpd} cells per diameter, {cells}^3 grid, 8 spheres, {threads} thread(s): "
           f"bare fluid step {bare * 1e3:.1f} ms")
     for k in SCHEMES:
-        print(f"  {k:16s} step {med[k] * 1e3:8.1f} ms, forcing {(med[k] - bare) / 8 * 1e3:7.2f} ms "
-              f"per particle per step")
+        _, timer = sims[k]
+        own = sum(timer.t.values()) / steps
+        print(f"  {k:16s} step {med[k] * 1e3:8.1f} ms, forcing {own / 8 * 1e3:7.2f} ms per particle "
+              f"per step (timed inside the coupling; step difference {(med[k] - bare) / 8 * 1e3:.2f})")
 
 
 def many(steps: int, threads: int) -> None:
