@@ -18,7 +18,7 @@ from numba import prange
 from pydantic import Field
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.geometry import wrap_index
+from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
 from ibmflow.forcing.kernels import KERNELS, SUPPORT, weights_1d
 from ibmflow.registry import REGISTRIES
 
@@ -66,12 +66,7 @@ def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_
             scale = mk_dv[l] / h3
             for c in range(3):
                 f = u if c == 0 else (v if c == 1 else w)
-                if c == 0:
-                    ud = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
-                elif c == 1:
-                    ud = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
-                else:
-                    ud = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+                ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
                 ix, iy, iz = IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2]
                 wx, wy, wz = W[l, c, 0], W[l, c, 1], W[l, c, 2]
                 U = 0.0
@@ -98,15 +93,7 @@ def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_
                                 f[ix[a], iy[b], iz[e]] += wab * wz[e]
                 val = dF * mk_dv[l]
                 fs[c] += val
-                if c == 0:
-                    ts[1] += rz * val
-                    ts[2] -= ry * val
-                elif c == 1:
-                    ts[2] += rx * val
-                    ts[0] -= rz * val
-                else:
-                    ts[0] += ry * val
-                    ts[1] -= rx * val
+                add_moment(ts, c, rx, ry, rz, val)
         for d in range(3):
             force[p, d] = fs[d]
             torque[p, d] = ts[d]

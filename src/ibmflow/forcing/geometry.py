@@ -50,6 +50,30 @@ def wrap_index(I, n, periodic, upper):
     return I
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def rigid_velocity(c, p, velocity, omega, rx, ry, rz):
+    """Component c of u_p + omega_p x r (seed eq. 60)."""
+    if c == 0:
+        return velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
+    if c == 1:
+        return velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
+    return velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def add_moment(t, c, rx, ry, rz, val):
+    """t += r x (val e_c): the moment of a contribution to component c at r."""
+    if c == 0:
+        t[1] += rz * val
+        t[2] -= ry * val
+    elif c == 1:
+        t[2] += rx * val
+        t[0] -= rz * val
+    else:
+        t[0] += ry * val
+        t[1] -= rx * val
+
+
 @nb.njit(**_JIT)
 def volume_fractions(position, radius, origin, spacing, B, alpha):
     """alpha[p, comp, i, j, k] for the boxes of every particle (Kempe & Fröhlich eq. 32)."""
@@ -133,16 +157,7 @@ def inside_momentum(u, v, w, position, origin, spacing, periodic, cells, B, alph
                         rz = (origin[p, c, 2] + k + (0.0 if c == 2 else -0.5)) * spacing[2] - position[p, 2]
                         val = a * f[I, J, K] * dV
                         lin[c] += val
-                        # r x (val e_c)
-                        if c == 0:
-                            ang[1] += rz * val
-                            ang[2] -= ry * val
-                        elif c == 1:
-                            ang[2] += rx * val
-                            ang[0] -= rz * val
-                        else:
-                            ang[0] += ry * val
-                            ang[1] -= rx * val
+                        add_moment(ang, c, rx, ry, rz, val)
         for d in range(3):
             out_lin[p, d] = lin[d]
             out_ang[p, d] = ang[d]

@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.geometry import wrap_index
+from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
 from ibmflow.registry import REGISTRIES
 
 
@@ -131,12 +131,7 @@ def impose(u, v, w, node, comp, part, rel, rib, sten, sw, sin, velocity, omega, 
         p = part[n]
         f = u if c == 0 else (v if c == 1 else w)
         x = rel[n] if sw[n, 0] < 0.0 else rib[n]
-        if c == 0:
-            ub = velocity[p, 0] + omega[p, 1] * x[2] - omega[p, 2] * x[1]
-        elif c == 1:
-            ub = velocity[p, 1] + omega[p, 2] * x[0] - omega[p, 0] * x[2]
-        else:
-            ub = velocity[p, 2] + omega[p, 0] * x[1] - omega[p, 1] * x[0]
+        ub = rigid_velocity(c, p, velocity, omega, x[0], x[1], x[2])
         if sw[n, 0] < 0.0:
             target[n] = ub
         else:
@@ -153,16 +148,7 @@ def impose(u, v, w, node, comp, part, rel, rib, sten, sw, sin, velocity, omega, 
         val = (target[n] - f[I, J, K]) * dV
         f[I, J, K] = target[n]
         force[p, c] += val
-        rx, ry, rz = rel[n, 0], rel[n, 1], rel[n, 2]
-        if c == 0:
-            torque[p, 1] += rz * val
-            torque[p, 2] -= ry * val
-        elif c == 1:
-            torque[p, 2] += rx * val
-            torque[p, 0] -= rz * val
-        else:
-            torque[p, 0] += ry * val
-            torque[p, 1] -= rx * val
+        add_moment(torque[p], c, rel[n, 0], rel[n, 1], rel[n, 2], val)
 
 
 @REGISTRIES["forcing"].register("ghost_cell")

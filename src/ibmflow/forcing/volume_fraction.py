@@ -15,7 +15,7 @@ import numpy as np
 from numba import prange
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.geometry import wrap_index
+from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
 from ibmflow.registry import REGISTRIES
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
@@ -74,27 +74,13 @@ def _relax_component(f, c, p, lo, hi, velocity, omega, node, frac, rel, dV, fs, 
     """Nodes lo..hi of particle p, all of component c (one array: no selection per node)."""
     for n in range(lo, hi):
         rx, ry, rz = rel[n, 0], rel[n, 1], rel[n, 2]
-        # rigid-body velocity component c at the node: u_p + omega x r (seed eq. 60)
-        if c == 0:
-            us = velocity[p, 0] + omega[p, 1] * rz - omega[p, 2] * ry
-        elif c == 1:
-            us = velocity[p, 1] + omega[p, 2] * rx - omega[p, 0] * rz
-        else:
-            us = velocity[p, 2] + omega[p, 0] * ry - omega[p, 1] * rx
+        us = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
         I, J, K = node[n, 0], node[n, 1], node[n, 2]
         df = frac[n] * (us - f[I, J, K])
         f[I, J, K] += df
         val = df * dV
         fs[c] += val
-        if c == 0:
-            ts[1] += rz * val
-            ts[2] -= ry * val
-        elif c == 1:
-            ts[2] += rx * val
-            ts[0] -= rz * val
-        else:
-            ts[0] += ry * val
-            ts[1] -= rx * val
+        add_moment(ts, c, rx, ry, rz, val)
 
 
 @nb.njit(**_JIT)
