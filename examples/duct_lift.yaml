@@ -1,24 +1,31 @@
 # yaml-language-server: $schema=../schemas/scene.schema.json
-# The seed's lift measurement (chapter 5): a neutrally buoyant-ish sphere (density ratio 1.05,
-# polystyrene in water) held at a lateral position in laminar square-duct flow, free to move along
-# the flow and to rotate, Re = u_b D / nu = 20, d/D = 0.2, 10 cells per diameter. Reports the
-# lateral (lift) force and the lift coefficient f_L = F_L D^2 / (rho u_max^2 d^4) once steady.
+# The seed's lift measurement (chapter 5): a polystyrene sphere (d = 1.25 um, 1.05 g/cm^3) in
+# water, held at a lateral position in laminar flow through the 10 um square channel of fig. 5-4,
+# free to move along the flow and to rotate. Re = rho u_max D_h / mu = 20 (seed eq. 5: u_max, not
+# u_bulk; u_bulk = u_max / 2.09626), d/D_h = 0.125, 10 cells per diameter, periodic length 5 um
+# (4 diameters). The sphere sits on the line from the channel axis to the middle of the top wall,
+# at z/h = 0.5 (h the half height); it starts at the undisturbed local velocity and half the local
+# vorticity. Reports the lift F_L and f_L = F_L D_h^2 / (rho u_max^2 d^4) (seed eq. 3) as means
+# over the second half of the run (averaging.fraction) with their spread and drift.
+# Move the sphere with --set particles.groups.0.items.0.position=[2.5e-6,5e-6,Z].
 name: duct_lift
-description: lift on a sphere at a fixed lateral position in square-duct flow (seed ch. 5)
+description: lift on a sphere at a fixed lateral position in square-duct flow (seed ch. 5, Re 20)
 domain:
-  lengths: [1.0, 1.0, 1.0]
-  cells: 50
+  lengths: ["5 um", "10 um", "10 um"]
+  cells: [40, 80, 80]
   boundaries: {x: periodic, y: wall, z: wall}
-fluid: {density: 1.0, viscosity: 0.05}
-driving: {kind: bulk_velocity, axis: x, value: 1.0}
-initial: {kind: duct, bulk_velocity: 1.0}
+fluid: {density: "0.998 g/cm^3", viscosity: "1.002 mPa s"}
+driving: {kind: bulk_velocity, axis: x, value: 0.957904}
+initial: {kind: duct, bulk_velocity: 0.957904}
 particles:
   flow_axis: x
   groups:
     - kind: list
       items:
-        - {position: [0.5, 0.5, 0.3], radius: 0.1, density: 1.05, velocity: [1.0, 0, 0],
+        - {position: ["2.5 um", "5 um", "7.5 um"], radius: "0.625 um", density: "1.05 g/cm^3",
+           velocity: [1.5627, 0, 0], angular_velocity: [0, -185845, 0],
            constraint: lateral_fixed}
 forcing: {kind: direct_forcing}
-time: {end: 4.0, dt: auto, cfl: 0.9, viscous: explicit, steady_tolerance: 1e-4}
+time: {end: 7.0e-6, dt: auto, cfl: 0.9, viscous: explicit}
+averaging: {fraction: 0.5}
 reference: {kind: duct_lift}

@@ -155,8 +155,8 @@ def test_light_particle_without_virtual_mass_is_refused():
 @pytest.mark.parametrize("kind", SCHEMES)
 def test_momentum_exchange_every_step(kind):
     """Fluid momentum change of a step = the force the scheme put into the fluid = minus the force
-    on the particle (plus, for sharp schemes, the change of the fluid momentum inside it), to
-    round-off, in a periodic box with no driving (pressure and viscous terms sum to zero)."""
+    on the particle plus the change of the fluid momentum inside it, to round-off, in a periodic
+    box with no driving (pressure and viscous terms sum to zero)."""
     scene = load_scene(EXAMPLES / "couette_sphere.yaml", [
         f"forcing.kind={kind}", "domain.cells=[16,16,16]", "domain.lengths=[1.25,1.25,1.25]",
         "domain.boundaries.z=periodic", "initial={kind: rest}", "time.steps=12", "time.end=null",
@@ -172,9 +172,7 @@ def test_momentum_exchange_every_step(kind):
         after = np.array([g.interior(c).sum() for c in sim.fluid.velocity]) * dV * sim.rho
         fluid_rate = (after - before) / sim.dt
         cp = sim.forcing
-        inside = np.zeros(3)
-        if cp.scheme.inside_fluid:
-            inside = (cp.inside_momentum()[0] - cp._inside_start[0])[0] / sim.dt
+        inside = cp.inside_change[0][0] / sim.dt  # rho_f d/dt int u dV over the moving sphere
         scale = np.max(np.abs(cp.hydro_force)) + np.max(np.abs(fluid_rate))
         assert scale > 0
         np.testing.assert_allclose(fluid_rate, -(cp.hydro_force[0] - inside), rtol=0,
@@ -214,12 +212,12 @@ def test_stages_assembled_only_when_needed(monkeypatch):
 
 def test_duct_lift_lateral_fixed_sphere():
     # seed ch. 5: the sphere keeps its cross-section position (lateral velocity zero every step),
-    # moves along the flow and rotates; the lateral force is reported (no exact answer to match)
-    sim = run("duct_lift", "domain.cells=25", "time.end=0.3", "time.steady_tolerance=null")
+    # moves along the flow and rotates; the lateral force is reported as a windowed mean
+    sim = run("duct_lift", "domain.cells=[20,40,40]", "time.end=1e-6")
     st = sim.particles
-    assert st.position[0, 1] == 0.5 and st.position[0, 2] == 0.3
+    assert st.position[0, 1] == 5e-6 and st.position[0, 2] == 7.5e-6
     assert np.all(st.velocity[0, 1:] == 0.0)
-    assert 0.5 < st.velocity[0, 0] < 2.2  # between rest and the duct's centreline velocity
     ref = reference(sim)
-    assert np.isfinite(ref["lift_z"]) and np.isfinite(ref["f_L_z"])
-    assert ref["reynolds_bulk"] == pytest.approx(20.0, rel=1e-6)  # u_b D / nu = 1 x 1 / 0.05
+    assert 0.5 < ref["velocity_along_flow_over_u_max"] < 1.0  # below the centreline velocity
+    assert np.isfinite(ref["lift_z"]) and np.isfinite(ref["f_L_z"]) and ref["window"]["steps"] > 10
+    assert ref["reynolds_max"] == pytest.approx(20.0, rel=1e-3)  # rho u_max D_h / mu, seed eq. 5

@@ -76,6 +76,7 @@ class Simulation:
         self.threads = set_threads(threads)
         self.grid = build_grid(scene)
         self.fluid = self.particles = self.forcing = self.dem = None
+        self.history = None
         self.rho = self.nu = 0.0
         if scene.fluid is not None:
             self._build_fluid(scene)
@@ -96,6 +97,13 @@ class Simulation:
         self.failure_checkpoint = None  # path where a guard failure saves the last good state
         self._last_good: dict | None = None
         self.last_cfl = 0.0
+        if self.forcing is not None and scene.time.viscous == "crank_nicolson" \
+                and scene.time.dt == "auto":
+            import warnings
+
+            warnings.warn(f"time.viscous: crank_nicolson with particles: dt is held to the explicit "
+                          f"viscous limit ({scene.time.cfl:g} x {self._viscous_limit:.4g} s), the "
+                          f"largest at which the forcing stays accurate", stacklevel=2)
 
     # --- assembly: only the stages the scene needs ----------------------------------------------
     def _build_fluid(self, scene: BaseScene) -> None:
@@ -130,6 +138,9 @@ class Simulation:
             scheme = cls(scene.forcing, self.grid, self.rho)
             self.forcing = ParticleCoupling(scheme, self.particles, self.fluid, self.rho,
                                             scene.gravity, scene.forcing.virtual_mass)
+            from ibmflow.diagnostics.windowed import ParticleHistory, group_slices
+
+            self.history = ParticleHistory(len(self.particles), group_slices(scene.particles))
 
     def _advance(self, dt: float) -> None:
         """One step of every stage the scene has."""
@@ -182,14 +193,22 @@ class Simulation:
             if not math.isfinite(rate):
                 self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())
             dt = t.cfl * RK3_IMAG_BOUND / rate if rate > 0 else math.inf
-            if t.viscous == "explicit":
+            if t.viscous == "explicit" or self.forcing is not None:
+                # with particles Crank–Nicolson is held to the explicit limit as well: the
+                # forcing is not part of its implicit solve (Simulation warns at set-up)
                 dt = min(dt, t.cfl * self._viscous_limit)
             if t.dt_max is not None:
                 dt = min(dt, t.dt_max)
             if not math.isfinite(dt):
                 dt = (t.end or 1.0) / 100.0
-        if t.end is not None and self.time + dt > t.end * (1 - 1e-12):
-            dt = t.end - self.time
+        if t.end is not None:
+            left = t.end - self.time
+            if left <= dt * (1 + 1e-12):
+                dt = left
+            elif left < 2 * dt and self.history is not None:
+                # particles: two equal steps rather than a full one and a sliver, whose impulse
+                # would carry the lagged terms of the step before into the windowed means
+                dt = 0.5 * left
         return dt
 
     # --- the loop ----------------------------------------------------------------------------
@@ -222,6 +241,9 @@ class Simulation:
         self.dt = dt
         self.time += dt
         self.step_count += 1
+        if self.history is not None:
+            self.history.record(self.time, dt, self.particles, self.forcing.hydro_force,
+                                self.forcing.hydro_torque)
         self._guard()
 
     def run(self) -> dict:
@@ -266,6 +288,8 @@ class Simulation:
             d.update({f"particles/{k}": v for k, v in self.particles.state_dict().items()})
         if self.forcing is not None:
             d.update({f"forcing/{k}": v for k, v in self.forcing.state_dict().items()})
+        if self.history is not None:  # append-only: the last good state keeps only its length
+            d["history/rows"] = self.history.rows
         rng = getattr(self, "rng", None)
         if isinstance(rng, np.random.Generator):
             import json
@@ -278,8 +302,8 @@ class Simulation:
         return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._state_views().items()}
 
     def load_state_dict(self, d: dict) -> None:
-        parts = {k.partition("/")[0] for k in d if "/" in k}
-        mine = {k.partition("/")[0] for k in self._state_views() if "/" in k}
+        parts = {k.partition("/")[0] for k in d if "/" in k} - {"history"}
+        mine = {k.partition("/")[0] for k in self._state_views() if "/" in k} - {"history"}
         if parts != mine:
             raise ValueError(f"checkpoint and scene disagree: the checkpoint holds "
                              f"{', '.join(sorted(parts)) or 'no parts'}, this scene "
@@ -310,6 +334,8 @@ class Simulation:
                 getattr(self.particles, k)[...] = p[k]
         if self.forcing is not None:
             self.forcing.load_state_dict(sub("forcing"))
+        if self.history is not None and "history/rows" in d:
+            self.history.load_state_dict(sub("history"))
         self.step_count, self.time = int(d["step"]), float(d["time"])
         self.dt, self.steady_rate = float(d["dt"]), float(d["steady_rate"])
         self.last_cfl = float(d.get("last_cfl", 0.0))
@@ -331,7 +357,9 @@ class Simulation:
             self._last_good = kept = {}
         for k, v in views.items():
             old = kept.get(k)
-            if k.startswith("fluid/hold_"):
+            if k.startswith("history/"):
+                kept[k] = len(v)  # rows are only appended: the good state is a prefix
+            elif k.startswith("fluid/hold_"):
                 if old is None:
                     kept[k] = np.zeros_like(v)
             elif isinstance(v, np.ndarray) and isinstance(old, np.ndarray) \
@@ -423,6 +451,8 @@ class Simulation:
         where = f" at {where}" if where else ""
         text = f"unstable at step {self.step_count} (t = {self.time:.6g} s): {message}{where}"
         good = self._last_good
+        if good is not None and "history/rows" in good:
+            good = dict(good, **{"history/rows": self.history.rows[:good["history/rows"]].copy()})
         if good is not None and self.failure_checkpoint is not None:
             from ibmflow.output.checkpoint import write_checkpoint
 
@@ -444,8 +474,9 @@ class Simulation:
             out["particles"] = {"count": len(st), "mean_velocity": st.velocity.mean(axis=0),
                                 "mean_angular_velocity": st.angular_velocity.mean(axis=0)}
             if self.forcing is not None:
-                out["particles"]["hydro_force"] = self.forcing.hydro_force
-                out["particles"]["hydro_torque"] = self.forcing.hydro_torque
+                out["particles"]["last_step"] = {"hydro_force": self.forcing.hydro_force,
+                                                 "hydro_torque": self.forcing.hydro_torque}
+                out["particles"]["windowed"] = self.history.statistics(self.scene.averaging)
             if self.dem is not None:
                 out["particles"]["dem_substeps"] = int(getattr(self.dem, "substeps", 0))
                 out["particles"].update(self.dem.summary())  # energies, contacts, packing

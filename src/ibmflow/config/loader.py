@@ -134,6 +134,14 @@ def load_scene(path_or_data: str | Path | dict[str, Any], overrides: list[str] =
     return validate_scene(data, source)
 
 
+def _has_prescribed(particles) -> bool:
+    for g in particles.groups:
+        items = getattr(g, "items", None) or [g]
+        if any(getattr(it, "constraint", "free") == "prescribed" for it in items):
+            return True
+    return False
+
+
 def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
     """Checks that span sections (each returns field path and message)."""
     from ibmflow.fluid.timestepper import viscous_dt_limit
@@ -154,6 +162,9 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
     interactions = getattr(scene, "interactions", [])
     if interactions and particles is None:
         errors.append(("interactions", "interactions need a particles section"))
+    if interactions and particles is not None and _has_prescribed(particles):
+        errors.append(("particles", "constraint prescribed is not supported with interactions "
+                                    "(the DEM moves only free, fixed and lateral_fixed spheres)"))
     if scene.fluid is None:
         if particles is None:
             errors.append(("fluid", "a scene needs a fluid section, or particles for a dry DEM run"))
@@ -178,6 +189,13 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
         grid = Grid(dom.n, dom.lengths, dom.periodic)
         limit = viscous_dt_limit(grid, scene.fluid.nu)
         t = scene.time
+        if (t.viscous == "crank_nicolson" and particles is not None and t.dt != "auto"
+                and t.dt > limit):
+            errors.append(("time.dt", f"dt = {t.dt:.4g} s exceeds {limit:.4g} s, the explicit "
+                                      f"viscous limit of this grid: with particles, Crank–Nicolson "
+                                      f"is accurate only up to it (the forcing is not part of the "
+                                      f"implicit viscous solve; beyond it a fixed sphere's drag "
+                                      f"falls many times too low); lower dt or use dt: auto"))
         if t.viscous == "explicit" and t.dt != "auto" and t.dt > limit:
             errors.append(("time.dt", f"dt = {t.dt:.4g} s exceeds the explicit viscous stability "
                                       f"limit {limit:.4g} s of RK3 on this grid "

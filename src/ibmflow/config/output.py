@@ -20,7 +20,9 @@ Axis = Literal["x", "y", "z"]
 
 # scalar time series a run can record (ibmflow.output.scalars computes them)
 Scalar = Literal["kinetic_energy", "max_divergence", "cfl", "dt", "mean_pressure_gradient",
-                 "bulk_velocity", "wall_shear_stress", "lift_force", "particle_kinetic_energy"]
+                 "bulk_velocity", "wall_shear_stress", "lift_force", "particle_kinetic_energy",
+                 "hydro_force_x", "hydro_force_y", "hydro_force_z", "hydro_torque_x",
+                 "hydro_torque_y", "hydro_torque_z"]
 DEFAULT_SCALARS: tuple = ("kinetic_energy", "max_divergence", "cfl", "dt",
                           "mean_pressure_gradient", "wall_shear_stress")
 

@@ -23,11 +23,13 @@ __all__ = ["ParticlesConfig", "ParticleItem", "ListGroup", "LatticeGroup", "Rand
 
 Radius = Annotated[Length, Field(gt=0, description="sphere radius")]
 PositiveDensity = Annotated[Density, Field(gt=0, description="sphere density")]
-Constraint = Literal["free", "fixed", "lateral_fixed"]
+Constraint = Literal["free", "fixed", "lateral_fixed", "prescribed"]
 Vec = tuple[Length, Length, Length]
 VelVec = tuple[Velocity, Velocity, Velocity]
 OmegaVec = tuple[AngularVelocity, AngularVelocity, AngularVelocity]
-_CONSTRAINT_DOC = "free; fixed (no motion); lateral_fixed (moves only along flow_axis, rotates)"
+_CONSTRAINT_DOC = ("free; fixed (held in place, its given velocities imposed); lateral_fixed (moves "
+                   "only along flow_axis, rotates); prescribed (moves with its given velocity "
+                   "and angular velocity)")
 
 
 class ParticleItem(Model):

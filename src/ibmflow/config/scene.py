@@ -167,6 +167,23 @@ class DemConfig(Model):
         None, description="neighbour-list skin (default: a tenth of the smallest diameter)")
 
 
+class Averaging(Model):
+    """The window of every windowed mean: from simulated time ``start``, or over the last
+    ``fraction`` of the run (the default, half of it)."""
+
+    start: Annotated[Time, Field(ge=0)] | None = Field(
+        None, description="simulated time the window starts at (s)")
+    fraction: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.5, description="without start: the window is the last fraction of the run's time")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one(cls, v):
+        if isinstance(v, dict) and v.get("start") is not None and "fraction" in v:
+            raise ValueError("give start (a time) or fraction (of the run), not both")
+        return v
+
+
 class BaseScene(Model):
     name: str = "scene"
     description: str = ""
@@ -176,6 +193,8 @@ class BaseScene(Model):
     time: TimeConfig
     gravity: tuple[Acceleration, Acceleration, Acceleration] = (0.0, 0.0, 0.0)
     dem: DemConfig = DemConfig()
+    averaging: Averaging = Field(Averaging(), description="the window of the windowed means "
+                                 "(particle force, torque and motion; the references)")
 
 
 def _union(registry: str, default: Any = ...) -> Any:

@@ -148,8 +148,10 @@ class CouetteSphereReference:
 class DuctLiftReference:
     """Lateral (lift) force on a sphere held at a lateral position in square-duct flow (seed ch. 5).
 
-    Reports the lift and f_L = F_L D_h^2 / (rho u_max^2 d^4) (seed eq. 3). There is no exact
-    answer, so it reports no ``error``.
+    Reports the windowed mean of the lateral force on both wall axes with its spread and drift
+    (``averaging``), and f_L = F_L D_h^2 / (rho u_max^2 d^4) (seed eq. 3), u_max that of the
+    undisturbed laminar profile at the scene's flow rate, relative to the walls (White's series),
+    and Re = rho u_max D_h / mu (seed eq. 5). There is no exact answer, so it reports no ``error``.
     """
 
     class Params(Model):
@@ -160,28 +162,87 @@ class DuctLiftReference:
         errs = _single_particle(scene)
         if sum(not p for p in scene.domain.periodic) != 2:
             errs.append(("domain.boundaries", "duct_lift needs walls on two axes"))
+        if scene.driving.kind != "bulk_velocity":
+            errs.append(("driving", "duct_lift needs bulk_velocity driving (u_max follows from it)"))
         return errs
 
     @staticmethod
     def evaluate(params, sim) -> dict:
+        from ibmflow.fluid.analytic import rectangular_duct_figures
+
         g = sim.grid
         walls = [a for a in range(3) if not g.periodic[a]]
         st = sim.particles
-        F = sim.forcing.hydro_force[0]
-        a = float(st.radius[0])
+        d = 2 * float(st.radius[0])
         La, Lb = (g.lengths[w] for w in walls)
         d_h = 2 * La * Lb / (La + Lb)
         flow = "xyz".index(sim.scene.driving.axis)
-        u_max = float(np.max(np.abs(g.interior(sim.fluid.velocity[flow]))))
-        rho = sim.scene.fluid.density
-        out = {"position": st.position[0].tolist(), "u_max": u_max,
-               "reynolds_max": rho * u_max * d_h / sim.scene.fluid.viscosity,
-               "reynolds_bulk": rho * float(np.mean(g.interior(sim.fluid.velocity[flow]))) * d_h
-               / sim.scene.fluid.viscosity}
+        u_wall = float(g.wall_velocity[walls[0], 0, flow])  # the frame: all walls move alike
+        u_bulk = sim.scene.driving.value - u_wall
+        u_max = rectangular_duct_figures(La, Lb)["umax_over_ubulk"] * u_bulk
+        rho, mu = sim.scene.fluid.density, sim.scene.fluid.viscosity
+        stats = sim.history.statistics(sim.scene.averaging)
+        out = {"window": stats["window"], "u_max": u_max, "u_bulk": u_bulk,
+               "reynolds_max": rho * u_max * d_h / mu, "reynolds_bulk": rho * u_bulk * d_h / mu,
+               "position": st.position[0].tolist(), "d_over_dh": d / d_h}
+        if stats["window"]["steps"] == 0:
+            return out
+        tr = stats["particle0"]
+        scale = rho * u_max**2 * d**4 / d_h**2
         for w in walls:
             ax = "xyz"[w]
-            out[f"lift_{ax}"] = float(F[w])
-            out[f"f_L_{ax}"] = float(F[w] * d_h**2 / (rho * u_max**2 * (2 * a) ** 4))
-        out["velocity_along_flow"] = float(st.velocity[0, flow])
-        out["angular_velocity"] = st.angular_velocity[0].tolist()
+            f = tr["hydro_force"]
+            out[f"lift_{ax}"] = f["mean"][w]
+            out[f"lift_{ax}_std"] = f["std"][w]
+            out[f"lift_{ax}_drift"] = f["drift"][w]
+            out[f"f_L_{ax}"] = f["mean"][w] / scale
+            out[f"f_L_{ax}_std"] = f["std"][w] / scale
+            out[f"f_L_{ax}_drift"] = f["drift"][w] / scale
+            # the position from the duct axis, in half-heights
+            out[f"{ax}_over_h"] = (st.position[0, w] - 0.5 * g.lengths[w]) / (0.5 * g.lengths[w])
+        out["velocity_along_flow"] = tr["velocity"]["mean"][flow] - u_wall
+        out["velocity_along_flow_over_u_max"] = out["velocity_along_flow"] / u_max
+        out["angular_velocity"] = tr["angular_velocity"]["mean"]
+        return out
+
+
+@register("settling_sphere")
+class SettlingSphereReference:
+    """A heavy sphere settling under gravity: its windowed mean velocity along gravity (the
+    terminal velocity once the window sits on the plateau), the particle Reynolds number and the
+    drag coefficient from the force balance, C_D = (rho_p - rho_f) V g / (rho_f U^2 pi d^2 / 8),
+    beside Schiller–Naumann's C_D = 24/Re (1 + 0.15 Re^0.687) for an unbounded fluid (a box a few
+    diameters wide settles slower: there is no exact answer, so no ``error``)."""
+
+    class Params(Model):
+        kind: Literal["settling_sphere"] = "settling_sphere"
+
+    @staticmethod
+    def check(params, scene):
+        errs = _single_particle(scene)
+        if not any(scene.gravity):
+            errs.append(("gravity", "settling_sphere needs gravity"))
+        return errs
+
+    @staticmethod
+    def evaluate(params, sim) -> dict:
+        st = sim.particles
+        g = np.asarray(sim.scene.gravity, float)
+        e = g / np.linalg.norm(g)
+        stats = sim.history.statistics(sim.scene.averaging)
+        out = {"window": stats["window"]}
+        if stats["window"]["steps"] == 0:
+            return out
+        v = stats["particle0"]["velocity"]
+        u = float(np.dot(v["mean"], e))
+        d = 2 * float(st.radius[0])
+        fl = sim.scene.fluid
+        re = fl.density * abs(u) * d / fl.viscosity
+        cd = ((st.density[0] - fl.density) * st.volume[0] * np.linalg.norm(g)
+              / (fl.density * u * u * np.pi * d * d / 8)) if u else float("nan")
+        out.update({"settling_velocity": u,
+                    "settling_velocity_std": float(np.linalg.norm(np.multiply(v["std"], e))),
+                    "settling_velocity_drift": float(np.dot(v["drift"], e)),
+                    "reynolds": re, "drag_coefficient": cd,
+                    "schiller_naumann": 24 / re * (1 + 0.15 * re**0.687) if re else float("nan")})
         return out

@@ -75,6 +75,8 @@ class FluidSolver:
         # before the projection they act on the predicted velocity, after it on the new velocity
         self.pre_projection_hooks: list = []
         self.post_projection_hooks: list = []
+        # forcing before the projection sees the last pressure gradient (set by the coupling)
+        self.incremental_pressure = False
 
     @property
     def velocity(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,20 +114,30 @@ class FluidSolver:
             if not explicit:
                 self._helmholtz(cn)
                 g.fill_velocity(self._star)
+            incremental = self.incremental_pressure and bool(self.pre_projection_hooks)
+            if incremental:
+                # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
+                # predicted velocity with the last pressure gradient applied, so the projection
+                # after it only adds the pressure increment, O(dt) smaller; without forcing the
+                # projection would remove that gradient again exactly
+                ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
+                            0.0, 0.0, 0.0, us, vs, ws)
+                g.fill_velocity(self._star)
             if self.pre_projection_hooks:
                 for hook in self.pre_projection_hooks:
                     hook(self._star, stage, adt)
                 g.fill_velocity(self._star)
             total = ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs, comp)
-            self.phi = self.poisson.solve(self._rhs)
+            dphi = self.poisson.solve(self._rhs)
             # the mean of grad(phi) along a periodic axis vanishes, so the projected flow rate is
             # that of u*: the flow-rate shift is known before projecting and fused into it
             shift = [0.0, 0.0, 0.0]
             if bulk:
                 shift[comp] = self.drive.value - total / g.ncells
                 shift_sum += shift[comp]
-            ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
+            ops.project(us, vs, ws, dphi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
                         shift[0], shift[1], shift[2], self.u, self.v, self.w)
+            self.phi = self.phi + dphi if incremental else dphi
             g.fill_velocity(self.velocity)
             if self.post_projection_hooks:
                 for hook in self.post_projection_hooks:

@@ -5,12 +5,15 @@ projection (``stage = "pre_projection"``: direct forcing, ghost cell) or after i
 (``"post_projection"``: the volume-fraction method, seed eq. 68). It reports the force and torque
 it put into the fluid, rho_f * sum f dV and rho_f * sum r x f dV, per particle.
 
-The hydrodynamic impulse on a particle over a stage is then
-    J = rho_f [ d/dt int_Vp u dV ] dt_stage - rho_f sum f dV dt_stage
+The hydrodynamic impulse on a particle over a step is then, for every scheme,
+    J = rho_f [ int_Vp(n+1) u dV - int_Vp(n) u dV ] - rho_f sum_stages sum f dV dt_stage
 (Uhlmann 2005 eq. 19 with the fluid inside the particle integrated numerically, Kempe & Fröhlich
-2012 eq. 19), or, for the volume-fraction method, J = -rho_f int_Vp f dV dt (seed eqs. 70–71).
-Either form stays stable at density ratio 1, where the rigid-body approximation of the fluid inside
-(Uhlmann's (rho_p - rho_f) V du/dt) would divide by zero.
+2012 eq. 19), each integral taken over the volume the forcing used in its step, so that the rate is
+that of the moving particle volume. For the volume-fraction method the inside term cancels the
+particle's own acceleration that its forcing (seed eqs. 70–71) puts back into the composite
+fluid one step late; without it a neutrally buoyant sphere follows a uniformly accelerated fluid
+at half its acceleration. The form stays stable at density ratio 1, where the rigid-body
+approximation of the fluid inside (Uhlmann's (rho_p - rho_f) V du/dt) would divide by zero.
 """
 
 from __future__ import annotations
@@ -38,7 +41,6 @@ class ForcingScheme:
     """Base of the registered schemes; subclasses set ``stage`` and implement ``apply``."""
 
     stage = "pre_projection"
-    inside_fluid = True  # impulse includes rho_f d/dt of the fluid momentum inside the particle
     margin = 3  # box margin in cells beyond the radius
     min_density_ratio: float | None = None  # free particles below this ratio are refused
 
@@ -46,6 +48,15 @@ class ForcingScheme:
         self.params = params
         self.grid = grid
         self.rho_f = rho_f
+
+    # the fluid solver adds the last pressure gradient to the predicted velocity before forcing
+    # (Uhlmann 2005): right for schemes that force a thin shell; a scheme that overwrites whole
+    # regions of the field (ghost cell) would accumulate pressure there and sets this False
+    incremental_pressure = True
+
+    def set_fluid(self, nu: float) -> None:
+        """Called once with the fluid's kinematic viscosity, before the first step."""
+        self.nu = nu
 
     def update_geometry(self, state, origin, alpha, B) -> None:
         """Called once per step after the shared boxes and volume fractions are computed."""
@@ -63,7 +74,9 @@ class ForcingScheme:
         from ibmflow.config.particles import build_particles
 
         st = build_particles(scene.particles, scene.domain.lengths, scene.domain.periodic)
-        free = st.constraint != 1
+        from ibmflow.particles.state import FREE, LATERAL_FIXED
+
+        free = np.isin(st.constraint, (FREE, LATERAL_FIXED))  # moved by the hydrodynamic force
         if not np.any(free):
             return errors
         ratio = float(np.min(st.density[free]) / scene.fluid.density)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ibmflow.forcing import geometry as geo
-from ibmflow.particles.state import FIXED, LATERAL_FIXED, ParticleState
+from ibmflow.particles.state import FIXED, FREE, LATERAL_FIXED, ParticleState
 
 
 class ParticleCoupling:
@@ -42,6 +42,9 @@ class ParticleCoupling:
         self.fluid_force_last = np.zeros((n, 3))  # force the scheme put into the fluid, last stage
         self._stage_force = np.zeros((n, 3))
         self._stage_torque = np.zeros((n, 3))
+        # rho_f int u dV and int r x u dV over each particle at the end of the last step
+        self._inside_prev: tuple[np.ndarray, np.ndarray] | None = None
+        self.inside_change = (np.zeros((n, 3)), np.zeros((n, 3)))
         h = min(self.grid.spacing)
         self.B = geo.box_size(float(np.max(state.radius)) if n else h, h, scheme.margin)
         self._groups = None
@@ -50,6 +53,9 @@ class ParticleCoupling:
         hooks = (fluid.pre_projection_hooks if scheme.stage == "pre_projection"
                  else fluid.post_projection_hooks)
         hooks.append(self._hook)
+        scheme.set_fluid(fluid.nu)
+        if scheme.stage == "pre_projection":
+            fluid.incremental_pressure = scheme.incremental_pressure
 
     # --- per step --------------------------------------------------------------------------------
     @property
@@ -67,8 +73,8 @@ class ParticleCoupling:
             self._regroup()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
-        if self.scheme.inside_fluid:
-            self._inside_start = self.inside_momentum()
+        if self._inside_prev is None:  # the first step: the fluid in the particle as it starts
+            self._inside_prev = self.inside_momentum()
 
     def _regroup(self) -> None:
         """Colour groups of non-overlapping boxes, rebuilt when particles moved over half a cell."""
@@ -102,15 +108,20 @@ class ParticleCoupling:
         return self.rho_f * lin, self.rho_f * ang
 
     def end_step(self, dt: float) -> None:
-        """Hydrodynamic force and torque of the step from its impulses."""
-        jf = -self._stage_force
-        jt = -self._stage_torque
-        if self.scheme.inside_fluid:
-            lin, ang = self.inside_momentum()
-            jf = jf + lin - self._inside_start[0]
-            jt = jt + ang - self._inside_start[1]
-        self.hydro_force = jf / dt
-        self.hydro_torque = jt / dt
+        """Hydrodynamic force and torque of the step from its impulses.
+
+        The inside-fluid term is the change of rho_f int u dV over the moving particle: the
+        integral at the end of this step over this step's volume minus the one at the end of the
+        last step over the last step's volume. Each field is taken where its own step's forcing
+        acted, so once the flow around a moving sphere has its form, a rigid motion contributes
+        exactly d(m_f u_p)/dt. The same region at both ends of a step would add
+        -rho_f V omega x u_p every step (with it the seed's ch. 5 lift had the wrong sign).
+        """
+        lin, ang = self.inside_momentum()
+        self.inside_change = (lin - self._inside_prev[0], ang - self._inside_prev[1])
+        self._inside_prev = (lin, ang)
+        self.hydro_force = (self.inside_change[0] - self._stage_force) / dt
+        self.hydro_torque = (self.inside_change[1] - self._stage_torque) / dt
         st = self.state
         weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
         mv = self.virtual_mass * self.rho_f * st.volume
@@ -128,10 +139,10 @@ class ParticleCoupling:
         weight = (m - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
         v_old = st.velocity.copy()
         w_old = st.angular_velocity.copy()
-        moving = st.constraint != FIXED
+        driven = np.isin(st.constraint, (FREE, LATERAL_FIXED))  # prescribed: velocities held
         dv = dt * (self.motion_force + weight) / m[:, None]
-        st.velocity[moving] += dv[moving]
-        st.angular_velocity[moving] += (dt * self.motion_torque / inertia[:, None])[moving]
+        st.velocity[driven] += dv[driven]
+        st.angular_velocity[driven] += (dt * self.motion_torque / inertia[:, None])[driven]
         lateral = st.constraint == LATERAL_FIXED
         if np.any(lateral):
             # seed ch. 5: the cross-section velocity components are set to zero every step
@@ -140,7 +151,7 @@ class ParticleCoupling:
             st.velocity[np.ix_(lateral, ~keep)] = 0.0
         self.record_acceleration(v_old, w_old, dt)
         step = 0.5 * dt * (v_old + st.velocity)
-        step[~moving] = 0.0
+        step[st.constraint == FIXED] = 0.0
         st.position += step
         for a in range(3):
             if g.periodic[a]:
@@ -152,9 +163,12 @@ class ParticleCoupling:
         self._alpha = (self.state.angular_velocity - w_old) / dt
 
     def state_dict(self) -> dict:
-        return {"hydro_force": self.hydro_force.copy(), "hydro_torque": self.hydro_torque.copy(),
-                "motion_force": self.motion_force.copy(), "motion_torque": self.motion_torque.copy(),
-                "accel": self._accel.copy(), "alpha": self._alpha.copy()}
+        d = {"hydro_force": self.hydro_force.copy(), "hydro_torque": self.hydro_torque.copy(),
+             "motion_force": self.motion_force.copy(), "motion_torque": self.motion_torque.copy(),
+             "accel": self._accel.copy(), "alpha": self._alpha.copy()}
+        if self._inside_prev is not None:
+            d["inside_lin"], d["inside_ang"] = (a.copy() for a in self._inside_prev)
+        return d
 
     def load_state_dict(self, d) -> None:
         self.hydro_force = np.array(d["hydro_force"])
@@ -163,3 +177,5 @@ class ParticleCoupling:
                           ("accel", "_accel"), ("alpha", "_alpha")):
             if key in d:
                 setattr(self, attr, np.array(d[key]))
+        self._inside_prev = ((np.array(d["inside_lin"]), np.array(d["inside_ang"]))
+                             if "inside_lin" in d else None)

@@ -102,7 +102,6 @@ def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_
 @REGISTRIES["forcing"].register("direct_forcing")
 class DirectForcing(ForcingScheme):
     stage = "pre_projection"
-    inside_fluid = True
 
     class Params(CouplingParams):
         kind: Literal["direct_forcing"] = "direct_forcing"

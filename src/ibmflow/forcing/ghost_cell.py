@@ -154,8 +154,11 @@ def impose(u, v, w, node, comp, part, rel, rib, sten, sw, sin, velocity, omega, 
 @REGISTRIES["forcing"].register("ghost_cell")
 class GhostCell(ForcingScheme):
     stage = "pre_projection"
-    inside_fluid = True
     margin = 3
+    # interior and ghost nodes are overwritten every stage, so the pressure there never settles:
+    # accumulated as increments it grew without bound at small dt (a settling sphere blew up at
+    # a quarter of the default dt); the full pressure of each stage is solved for instead
+    incremental_pressure = False
 
     class Params(CouplingParams):
         kind: Literal["ghost_cell"] = "ghost_cell"

@@ -3,17 +3,30 @@
 Each node carries the solid volume fraction alpha of its control volume; after the projection the
 composite velocity is relaxed to U = (1 - alpha) u_f + alpha u_s (59), u_s = u_p + omega x r (60),
 i.e. the forcing f = alpha (u_s - U_hat) / dt (63) is added after the projection (68). The particle
-moves by the volume integral of that forcing (70)–(71). No interpolation kernel is needed.
+moves by the volume integral of that forcing (70)–(71) plus the change of the fluid momentum in its
+volume (see ibmflow.forcing.base). No interpolation kernel is needed.
+
+Applied as written in every Runge–Kutta stage, the relaxation compounds: a node of fraction alpha
+keeps (1 - alpha)^m of its slip after m stages, so the smaller dt, the more of each partly solid
+node turns solid, and the effective sphere grows with 1/dt (a settling sphere ran 4.9 % slower at a
+quarter of the step). Here the relaxation has a fixed rate instead: over a stage of length a dt
+the slip is multiplied by (1 - alpha)^(a dt / tau), tau = ``relaxation_time``, which is eq. 63
+exactly when a dt = tau. The default tau = h^2 / 24 nu puts a fixed sphere's Stokes drag on a
+cubic array within 0.5 % of Zick & Homsy (1982) at 16 cells per diameter (2.7 % at 8), and the
+drag then moves by 0.23 % from the explicit limit to a quarter of it. Fully solid nodes
+(alpha = 1) take the rigid velocity in every stage at any dt.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 import numba as nb
 import numpy as np
 from numba import prange
+from pydantic import Field
 
+from ibmflow.config.base import Time
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
 from ibmflow.registry import REGISTRIES
@@ -119,6 +132,15 @@ class VolumeFraction(ForcingScheme):
 
     class Params(CouplingParams):
         kind: Literal["volume_fraction"] = "volume_fraction"
+        relaxation_time: Annotated[Time, Field(gt=0)] | Literal["auto"] = Field(
+            "auto", description="tau of the fixed-rate relaxation of partly solid nodes: the "
+                                "slip is multiplied by (1 - alpha)^(dt / tau) (auto: h^2 / 24 nu)")
+
+    def set_fluid(self, nu: float) -> None:
+        super().set_fluid(nu)
+        h = min(self.grid.spacing)
+        p = self.params.relaxation_time
+        self.tau = h * h / (24.0 * nu) if p == "auto" else float(p)
 
     def update_geometry(self, state, origin, alpha, B) -> None:
         g = self.grid
@@ -134,6 +156,8 @@ class VolumeFraction(ForcingScheme):
         self.frac = np.zeros(n)
         self.rel = np.zeros((n, 3))
         solid_nodes(*args, True, self.start, self.node, self.comp, self.frac, self.rel)
+        with np.errstate(divide="ignore"):
+            self._log_open = np.log1p(-self.frac)  # -inf where alpha = 1
 
     def apply(self, fields, state, adt, groups):
         g = self.grid
@@ -141,9 +165,10 @@ class VolumeFraction(ForcingScheme):
         force = np.zeros((n, 3))
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
+        beta = -np.expm1(self._log_open * (adt / self.tau))  # 1 - (1 - alpha)^(adt / tau)
         for members in groups:
             relax_to_solid(*fields, members, state.velocity, state.angular_velocity, self.start,
-                           self.node, self.comp, self.frac, self.rel, g.cell_volume, fp, tp)
+                           self.node, self.comp, beta, self.rel, g.cell_volume, fp, tp)
             force[members] = fp[members]
             torque[members] = tp[members]
         return self.rho_f * force / adt, self.rho_f * torque / adt

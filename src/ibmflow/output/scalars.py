@@ -14,7 +14,8 @@ from ibmflow.output.particles import particle_state
 
 UNITS = {"kinetic_energy": "m^2/s^2", "max_divergence": "1/s", "cfl": "1", "dt": "s",
          "mean_pressure_gradient": "Pa/m", "bulk_velocity": "m/s", "wall_shear_stress": "Pa",
-         "lift_force": "N", "particle_kinetic_energy": "J"}
+         "lift_force": "N", "particle_kinetic_energy": "J",
+         **{f"hydro_force_{ax}": "N" for ax in "xyz"}, **{f"hydro_torque_{ax}": "N m" for ax in "xyz"}}
 
 
 def _flow_axis(sim) -> int:
@@ -67,6 +68,16 @@ def lift_force(sim) -> float | None:
     return float(np.sum(np.asarray(forcing.hydro_force)[:, axis]))
 
 
+def _hydro(name: str, axis: int) -> Callable:
+    """The step's hydrodynamic force or torque on all particles together along ``axis``."""
+    def value(sim) -> float | None:
+        forcing = getattr(sim, "forcing", None)
+        if forcing is None or not sim.step_count:
+            return None
+        return float(np.sum(np.asarray(getattr(forcing, name))[:, axis]))
+    return value
+
+
 def particle_kinetic_energy(sim) -> float | None:
     p = particle_state(sim)
     if p is None:
@@ -89,6 +100,8 @@ SCALARS: dict[str, Callable] = {
     "bulk_velocity": _fluid(bulk_velocity),
     "wall_shear_stress": _fluid(wall_shear_stress),
     "lift_force": lift_force,
+    **{f"hydro_force_{ax}": _hydro("hydro_force", a) for a, ax in enumerate("xyz")},
+    **{f"hydro_torque_{ax}": _hydro("hydro_torque", a) for a, ax in enumerate("xyz")},
     "particle_kinetic_energy": particle_kinetic_energy,
 }
 

@@ -6,11 +6,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ParticleState", "FREE", "FIXED", "LATERAL_FIXED", "CONSTRAINTS"]
+__all__ = ["ParticleState", "FREE", "FIXED", "LATERAL_FIXED", "PRESCRIBED", "CONSTRAINTS"]
 
-FREE, FIXED, LATERAL_FIXED = 0, 1, 2
-# 0: free; 1: neither translates nor rotates; 2: translates only along flow_axis, rotates freely
-CONSTRAINTS = {"free": FREE, "fixed": FIXED, "lateral_fixed": LATERAL_FIXED}
+FREE, FIXED, LATERAL_FIXED, PRESCRIBED = 0, 1, 2, 3
+# 0: free; 1: held in place (its given velocities are imposed on the fluid, it does not move);
+# 2: translates only along flow_axis, rotates freely; 3: moves with its given velocity and
+# angular velocity, which never change
+CONSTRAINTS = {"free": FREE, "fixed": FIXED, "lateral_fixed": LATERAL_FIXED,
+               "prescribed": PRESCRIBED}
 
 
 @dataclass
@@ -19,7 +22,7 @@ class ParticleState:
 
     ``mass`` = 4/3 pi r^3 rho and ``inertia`` = 2/5 m r^2 follow from radius and density.
     ``force`` and ``torque`` hold the total of the last evaluation. ``constraint`` holds one code
-    per particle (FREE, FIXED, LATERAL_FIXED); ``flow_axis`` is the axis lateral-fixed particles
+    per particle (FREE, FIXED, LATERAL_FIXED, PRESCRIBED); ``flow_axis`` is the axis lateral-fixed particles
     translate along.
     """
 
@@ -47,8 +50,9 @@ class ParticleState:
             raise ValueError("radius must be > 0 for every particle")
         if np.any(self.density <= 0):
             raise ValueError("density must be > 0 for every particle")
-        if not set(np.unique(self.constraint)) <= {FREE, FIXED, LATERAL_FIXED}:
-            raise ValueError("constraint codes must be 0 (free), 1 (fixed) or 2 (lateral_fixed)")
+        if not set(np.unique(self.constraint)) <= set(CONSTRAINTS.values()):
+            raise ValueError("constraint codes must be 0 (free), 1 (fixed), 2 (lateral_fixed) or "
+                             "3 (prescribed)")
         if self.flow_axis not in (0, 1, 2):
             raise ValueError("flow_axis must be 0, 1 or 2")
 

@@ -1,0 +1,97 @@
+"""The seed's case 1 (chapter 5): lift profile and equilibrium position of one sphere in the
+10 um square channel at Re = rho u_max D_h / mu = 20, d = 1.25 um, 10 cells per diameter.
+
+Runs examples/duct_lift.yaml with the sphere at z/h on the line from the channel axis to the
+middle of the top wall, for each scheme, and prints the windowed f_L = F_L D_h^2 / (rho u_max^2 d^4)
+(mean over the second half of the run, its spread and drift) and the zero crossing z_eq/h from
+the quadratic through the three positions (seed: 0.58).
+
+    python benchmarks/seed_lift_profile.py [--schemes a,b] [--positions 0.5,0.6,0.7]
+                                           [--cells 40,80,80] [--end 7e-6] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ibmflow.config.loader import load_scene
+from ibmflow.fluid.analytic import rectangular_duct
+from ibmflow.simulation import Simulation
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "duct_lift.yaml"
+
+
+def local_flow(zh: float, side: float, u_max: float) -> tuple[float, float]:
+    """Undisturbed velocity and half the vorticity (omega_y) at z/h on the centre line."""
+    a = side / 2
+    scale = u_max / float(rectangular_duct(a, a, np.array([0.0]), np.array([0.0]))[0])
+    z, e = zh * a, 1e-4 * a
+    u = float(rectangular_duct(a, a, np.array([0.0]), np.array([z]))[0]) * scale
+    up, um = (float(rectangular_duct(a, a, np.array([0.0]), np.array([z + s]))[0]) * scale
+              for s in (e, -e))
+    return u, 0.25 * (up - um) / e
+
+
+def run(kind: str, zh: float, cells, end: float, threads: int) -> dict:
+    base = load_scene(EXAMPLE)
+    side = base.domain.lengths[2]
+    u_max = 2.09626 * base.driving.value
+    u, om = local_flow(zh, side, u_max)
+    x, y = base.domain.lengths[0] / 2, base.domain.lengths[1] / 2
+    scene = load_scene(EXAMPLE, [
+        f"forcing.kind={kind}", f"domain.cells=[{','.join(map(str, cells))}]", f"time.end={end}",
+        f"particles.groups.0.items.0.position=[{x},{y},{side / 2 * (1 + zh)}]",
+        f"particles.groups.0.items.0.velocity=[{u},0,0]",
+        f"particles.groups.0.items.0.angular_velocity=[0,{om},0]"])
+    t0 = time.perf_counter()
+    sim = Simulation(scene, threads)
+    ref = sim.run()["diagnostics"]["reference"]
+    return {"scheme": kind, "z_over_h": zh, "f_L": ref["f_L_z"], "f_L_std": ref["f_L_z_std"],
+            "f_L_drift": ref["f_L_z_drift"], "steps": sim.step_count,
+            "window_steps": ref["window"]["steps"], "u_p_over_u_max":
+            ref["velocity_along_flow_over_u_max"], "reynolds_max": ref["reynolds_max"],
+            "seconds": time.perf_counter() - t0}
+
+
+def zero_crossing(zs, fs) -> float:
+    """Root of the quadratic through the points, inside their range (nan if none)."""
+    c = np.polyfit(zs, fs, min(2, len(zs) - 1))
+    roots = [r.real for r in np.roots(c) if abs(r.imag) < 1e-12 and min(zs) <= r.real <= max(zs)]
+    return float(roots[0]) if roots else float("nan")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--schemes", default="direct_forcing,volume_fraction,ghost_cell")
+    ap.add_argument("--positions", default="0.5,0.6,0.7")
+    ap.add_argument("--cells", default="40,80,80")
+    ap.add_argument("--end", type=float, default=7e-6)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--json", default=None, help="also write the rows here")
+    a = ap.parse_args()
+    cells = [int(c) for c in a.cells.split(",")]
+    rows = []
+    print(f"grid {cells}, end {a.end:g} s, {a.threads} threads; f_L windowed over the second half")
+    print(f"{'scheme':16s} {'z/h':>5s} {'f_L':>9s} {'std':>8s} {'drift':>9s} {'u_p/u_max':>9s} "
+          f"{'s':>7s}")
+    for kind in a.schemes.split(","):
+        zs, fs = [], []
+        for zh in (float(z) for z in a.positions.split(",")):
+            r = run(kind, zh, cells, a.end, a.threads)
+            rows.append(r)
+            zs.append(zh)
+            fs.append(r["f_L"])
+            print(f"{kind:16s} {zh:5.2f} {r['f_L']:9.4f} {r['f_L_std']:8.4f} {r['f_L_drift']:9.4f} "
+                  f"{r['u_p_over_u_max']:9.4f} {r['seconds']:7.1f}", flush=True)
+        print(f"{kind:16s} z_eq/h = {zero_crossing(zs, fs):.3f} (seed: 0.58)", flush=True)
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+"""Time-windowed statistics of the particles' hydrodynamic force, torque and motion.
+
+A measured quantity is a mean over a window with its spread, never one step's value. Every step
+records, per particle (up to ``PER_PARTICLE_MAX`` particles) or else per group of the
+``particles`` section (group means), the hydrodynamic force and torque and the velocity and
+angular velocity. Means are weighted by the step's dt, so a step shortened to meet ``time.end``
+counts for its duration only; the mean force is then the impulse over the window divided by its
+length. ``drift`` is the mean over the second half of the window minus that over the first: a
+window that is steady has a drift inside its spread.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ibmflow.config.scene import Averaging
+
+PER_PARTICLE_MAX = 32
+QUANTITIES = ("hydro_force", "hydro_torque", "velocity", "angular_velocity")
+
+
+def group_slices(particles_cfg) -> list[tuple[str, slice]]:
+    """(name, index range) of each group of the ``particles`` section, in build order."""
+    out, i = [], 0
+    for gi, g in enumerate(particles_cfg.groups):
+        n = (len(g.items) if g.kind == "list" else
+             int(np.prod(g.n)) if g.kind == "lattice" else int(getattr(g, "count", 0)))
+        out.append((f"group{gi}", slice(i, i + n)))
+        i += n
+    return out
+
+
+class ParticleHistory:
+    """Per-step records of the tracks (particles, or group means) and their windowed statistics."""
+
+    def __init__(self, n: int, groups: list[tuple[str, slice]]):
+        self.per_particle = n <= PER_PARTICLE_MAX
+        self.tracks = ([(f"particle{i}", slice(i, i + 1)) for i in range(n)] if self.per_particle
+                       else list(groups))
+        self.width = 2 + 12 * len(self.tracks)  # t_end, dt, then 4 vectors per track
+        self._buf = np.zeros((256, self.width))
+        self.count = 0
+
+    def record(self, time: float, dt: float, state, force, torque) -> None:
+        if self.count == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        row = self._buf[self.count]
+        row[0], row[1] = time, dt
+        for k, (_, sl) in enumerate(self.tracks):
+            o = 2 + 12 * k
+            for q, arr in enumerate((force, torque, state.velocity, state.angular_velocity)):
+                row[o + 3 * q:o + 3 * q + 3] = np.mean(arr[sl], axis=0)
+        self.count += 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._buf[:self.count]
+
+    def window(self, averaging: Averaging) -> np.ndarray:
+        """Boolean mask of the steps that start inside the window."""
+        r = self.rows
+        if not len(r):
+            return np.zeros(0, bool)
+        t0 = r[:, 0] - r[:, 1]  # the time each step starts at
+        if averaging.start is not None:
+            begin = averaging.start
+        else:
+            begin = r[-1, 0] - averaging.fraction * (r[-1, 0] - t0[0])
+        return t0 >= begin * (1 - 1e-12)
+
+    def statistics(self, averaging: Averaging) -> dict:
+        """Per track and quantity: mean, std, drift (3 components each), with the window."""
+        r = self.rows
+        mask = self.window(averaging)
+        if not np.any(mask):
+            return {"window": {"steps": 0}}
+        w = r[mask]
+        dt = w[:, 1]
+        t_end = w[:, 0]
+        t_begin = float(t_end[0] - dt[0])
+        mid = 0.5 * (t_begin + float(t_end[-1]))
+        first = (t_end - 0.5 * dt) < mid
+        out: dict = {"window": {"start": t_begin, "end": float(t_end[-1]), "steps": int(len(w)),
+                                "duration": float(t_end[-1]) - t_begin}}
+        for k, (name, _) in enumerate(self.tracks):
+            tr = {}
+            for q, qn in enumerate(QUANTITIES):
+                x = w[:, 2 + 12 * k + 3 * q:5 + 12 * k + 3 * q]
+                mean = _wmean(x, dt)
+                std = np.sqrt(_wmean((x - mean) ** 2, dt))
+                drift = (_wmean(x[~first], dt[~first]) - _wmean(x[first], dt[first])
+                         if np.any(first) and np.any(~first) else np.full(3, math.nan))
+                tr[qn] = {"mean": mean.tolist(), "std": std.tolist(), "drift": drift.tolist()}
+            out[name] = tr
+        return out
+
+    def state_dict(self) -> dict:
+        return {"rows": self.rows.copy()}
+
+    def load_state_dict(self, d) -> None:
+        rows = np.asarray(d["rows"], float).reshape(-1, self.width)
+        self._buf = np.zeros((max(256, 2 * len(rows)), self.width))
+        self._buf[:len(rows)] = rows
+        self.count = len(rows)
+
+
+def _wmean(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    return np.sum(x * w[:, None], axis=0) / np.sum(w)
