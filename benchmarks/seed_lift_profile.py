@@ -7,7 +7,8 @@ middle of the top wall, for each scheme, and prints the windowed f_L = F_L D_h^2
 the quadratic through the three positions (seed: 0.58).
 
     python benchmarks/seed_lift_profile.py [--schemes a,b] [--positions 0.5,0.6,0.7]
-                                           [--cells 40,80,80] [--end 7e-6] [--threads 2]
+                                           [--cells 80,80,80] [--length 8] [--end 7e-6]
+                                           [--threads 2] [--json rows.json]
 """
 
 from __future__ import annotations
@@ -37,13 +38,16 @@ def local_flow(zh: float, side: float, u_max: float) -> tuple[float, float]:
     return u, 0.25 * (up - um) / e
 
 
-def run(kind: str, zh: float, cells, end: float, threads: int) -> dict:
+def run(kind: str, zh: float, cells, end: float, threads: int, length: float | None) -> dict:
     base = load_scene(EXAMPLE)
+    lengths = list(base.domain.lengths)
+    if length is not None:
+        lengths[0] = length * 2 * base.particles.groups[0].items[0].radius
     side = base.domain.lengths[2]
     u_max = 2.09626 * base.driving.value
     u, om = local_flow(zh, side, u_max)
-    x, y = base.domain.lengths[0] / 2, base.domain.lengths[1] / 2
-    scene = load_scene(EXAMPLE, [
+    x, y = lengths[0] / 2, lengths[1] / 2
+    scene = load_scene(EXAMPLE, [f"domain.lengths=[{','.join(map(str, lengths))}]",
         f"forcing.kind={kind}", f"domain.cells=[{','.join(map(str, cells))}]", f"time.end={end}",
         f"particles.groups.0.items.0.position=[{x},{y},{side / 2 * (1 + zh)}]",
         f"particles.groups.0.items.0.velocity=[{u},0,0]",
@@ -69,20 +73,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--schemes", default="direct_forcing,volume_fraction,ghost_cell")
     ap.add_argument("--positions", default="0.5,0.6,0.7")
-    ap.add_argument("--cells", default="40,80,80")
+    ap.add_argument("--cells", default="80,80,80")
     ap.add_argument("--end", type=float, default=7e-6)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--length", type=float, default=None,
+                    help="periodic length in diameters (default: the example's, 8)")
     ap.add_argument("--json", default=None, help="also write the rows here")
     a = ap.parse_args()
     cells = [int(c) for c in a.cells.split(",")]
     rows = []
-    print(f"grid {cells}, end {a.end:g} s, {a.threads} threads; f_L windowed over the second half")
+    print(f"grid {cells}, periodic length {a.length or 8:g} d, end {a.end:g} s, {a.threads} threads; "
+          "f_L windowed over the second half")
     print(f"{'scheme':16s} {'z/h':>5s} {'f_L':>9s} {'std':>8s} {'drift':>9s} {'u_p/u_max':>9s} "
           f"{'s':>7s}")
     for kind in a.schemes.split(","):
         zs, fs = [], []
         for zh in (float(z) for z in a.positions.split(",")):
-            r = run(kind, zh, cells, a.end, a.threads)
+            r = run(kind, zh, cells, a.end, a.threads, a.length)
             rows.append(r)
             zs.append(zh)
             fs.append(r["f_L"])

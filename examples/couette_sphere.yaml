@@ -22,4 +22,5 @@ particles:
         - {position: [1.0, 1.0, 1.5], radius: 0.25, density: 1.5}
 forcing: {kind: direct_forcing}
 time: {end: 1.0, dt: auto, cfl: 0.9, viscous: explicit, steady_tolerance: 1e-4}
+averaging: {fraction: 0.05}  # a steady run: the mean over its last 5 %
 reference: {kind: couette_sphere}

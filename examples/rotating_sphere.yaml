@@ -17,4 +17,5 @@ particles:
            constraint: fixed}
 forcing: {kind: direct_forcing}
 time: {end: 1.0, dt: auto, cfl: 0.9, viscous: explicit, steady_tolerance: 1e-4}
+averaging: {fraction: 0.05}  # a steady run: the mean over its last 5 %
 reference: {kind: hofmann_rotation}

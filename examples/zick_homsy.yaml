@@ -15,4 +15,5 @@ particles:
     - {kind: lattice, n: [1, 1, 1], radius: 0.24815, density: 2.0, constraint: fixed}
 forcing: {kind: direct_forcing}
 time: {end: 1.0, dt: auto, cfl: 0.9, viscous: explicit, steady_tolerance: 1e-5}
+averaging: {fraction: 0.05}  # a steady run: the mean over its last 5 %
 reference: {kind: zick_homsy}

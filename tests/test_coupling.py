@@ -86,7 +86,7 @@ def test_windowed_mean_is_dt_weighted_and_the_end_step_is_no_sliver():
     dt-weighted mean over the window (impulse over the window by its length), within 1 % of the
     mean without the last step."""
     scene = load_scene(EXAMPLES / "duct_lift.yaml", [
-        "domain.cells=[20,40,40]", "time.end=2.0013e-6", "averaging={fraction: 0.5}"])
+        "domain.cells=[40,40,40]", "time.end=2.0013e-6", "averaging={fraction: 0.5}"])
     sim = Simulation(scene, 2)
     summary = sim.run()
     rows = sim.history.rows
@@ -106,8 +106,8 @@ def test_sphere_on_the_duct_axis_feels_no_lift(kind):
     """Symmetry: on the duct axis the windowed lateral force vanishes, |f_L| < 0.01 on both wall
     axes (f_L = F_L D_h^2 / (rho u_max^2 d^4), seed eq. 3), at 5 cells per diameter."""
     scene = load_scene(EXAMPLES / "duct_lift.yaml", [
-        f"forcing.kind={kind}", "domain.cells=[20,40,40]", "time.end=3e-6",
-        "particles.groups.0.items.0.position=[2.5e-6,5e-6,5e-6]",
+        f"forcing.kind={kind}", "domain.cells=[40,40,40]", "time.end=3e-6",
+        "particles.groups.0.items.0.position=[5e-6,5e-6,5e-6]",
         "particles.groups.0.items.0.velocity=[2.0,0,0]",
         "particles.groups.0.items.0.angular_velocity=[0,0,0]"])
     sim = Simulation(scene, 2)
@@ -123,8 +123,8 @@ def test_seed_lift_signs_at_5_cells_per_diameter(kind):
     signs = []
     for zh, u, om in ((0.3, 1.852, -105566), (0.8, 0.7916, -335130)):
         scene = load_scene(EXAMPLES / "duct_lift.yaml", [
-            f"forcing.kind={kind}", "domain.cells=[20,40,40]", "time.end=3.5e-6",
-            f"particles.groups.0.items.0.position=[2.5e-6,5e-6,{5e-6 * (1 + zh)}]",
+            f"forcing.kind={kind}", "domain.cells=[40,40,40]", "time.end=3.5e-6",
+            f"particles.groups.0.items.0.position=[5e-6,5e-6,{5e-6 * (1 + zh)}]",
             f"particles.groups.0.items.0.velocity=[{u},0,0]",
             f"particles.groups.0.items.0.angular_velocity=[0,{om},0]"])
         ref = Simulation(scene, 2).run()["diagnostics"]["reference"]
@@ -166,7 +166,7 @@ def test_settling_velocity_order_in_dt(kind):
 def test_crank_nicolson_with_particles_is_limited():
     """Crank–Nicolson with particles: a fixed dt beyond the explicit viscous limit is refused,
     naming time.dt and the limit; dt: auto is held to the limit, with a warning."""
-    sets = ["time.viscous=crank_nicolson", "domain.cells=[20,40,40]", "time.end=1e-7"]
+    sets = ["time.viscous=crank_nicolson", "domain.cells=[40,40,40]", "time.end=1e-7"]
     with pytest.raises(ConfigError) as exc:
         load_scene(EXAMPLES / "duct_lift.yaml", sets + ["time.dt=1e-7"])
     text = exc.value.format()

@@ -51,7 +51,8 @@ def test_zick_homsy_16_cells_per_diameter(kind, tol):
     assert ref["cells_per_diameter"] == pytest.approx(15.88, abs=0.01)
     assert abs(ref["K"] / 2.810 - 1) < tol, ref
     # the drag balances the driving pressure gradient (momentum balance of the periodic box)
-    assert ref["K_from_pressure_gradient"] == pytest.approx(ref["K"], rel=1e-6)
+    assert ref["K_from_pressure_gradient"] == pytest.approx(ref["K_last_step"], rel=1e-6)
+    assert ref["K"] == pytest.approx(ref["K_last_step"], rel=1e-3)  # the window is steady
 
 
 @pytest.mark.slow
@@ -213,7 +214,7 @@ def test_stages_assembled_only_when_needed(monkeypatch):
 def test_duct_lift_lateral_fixed_sphere():
     # seed ch. 5: the sphere keeps its cross-section position (lateral velocity zero every step),
     # moves along the flow and rotates; the lateral force is reported as a windowed mean
-    sim = run("duct_lift", "domain.cells=[20,40,40]", "time.end=1e-6")
+    sim = run("duct_lift", "domain.cells=[40,40,40]", "time.end=1e-6")
     st = sim.particles
     assert st.position[0, 1] == 5e-6 and st.position[0, 2] == 7.5e-6
     assert np.all(st.velocity[0, 1:] == 0.0)

@@ -79,7 +79,10 @@ def _print_summary(summary: dict, out: Path) -> None:
     if ref:
         print(f"  reference {ref['kind']}:")
         for k, v in ref.items():
-            if k != "kind":
+            if k == "window" and isinstance(v, dict) and v.get("steps"):
+                print(f"    {'window':28s} t = {v['start']:.6g} .. {v['end']:.6g} s "
+                      f"({v['steps']} steps): means, std and drift over it")
+            elif k != "kind":
                 print(f"    {k:28s} {v:.6g}" if isinstance(v, float) else f"    {k:28s} {v}")
     print(f"  summary written to {out / 'summary.json'}")
 

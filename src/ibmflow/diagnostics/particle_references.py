@@ -43,6 +43,20 @@ def _single_particle(scene) -> list[tuple[str, str]]:
     return errs
 
 
+def _windowed(sim, quantity: str) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Mean and std over the scene's averaging window of ``quantity`` summed over the tracks
+    (particles, or group means times their size), and the window."""
+    stats = sim.history.statistics(sim.scene.averaging)
+    if not stats["window"]["steps"]:
+        raise ValueError("the averaging window holds no step: shorten averaging.start")
+    mean, var = np.zeros(3), np.zeros(3)
+    for name, sl in sim.history.tracks:
+        n = len(range(*sl.indices(len(sim.particles))))
+        mean += n * np.asarray(stats[name][quantity]["mean"])
+        var += (n * np.asarray(stats[name][quantity]["std"])) ** 2
+    return mean, np.sqrt(var), stats["window"]
+
+
 def _solid_fraction(sim) -> float:
     return float(np.sum(sim.particles.volume) / np.prod(sim.grid.lengths))
 
@@ -69,12 +83,15 @@ class ZickHomsyReference:
         ax = "xyz".index(scene.driving.axis)
         a = float(sim.particles.radius[0])
         U = scene.driving.value
-        F = float(np.sum(sim.forcing.hydro_force[:, ax]))
-        K = F / (6 * np.pi * scene.fluid.viscosity * a * U)
+        mean, std, window = _windowed(sim, "hydro_force")
+        unit = 6 * np.pi * scene.fluid.viscosity * a * U
+        K = float(mean[ax]) / unit
         phi = _solid_fraction(sim)
         ref = sangani_acrivos_drag(phi)
         h = min(sim.grid.spacing)
-        return {"phi": phi, "K": K, "K_reference": ref, "error": abs(K / ref - 1),
+        last = float(np.sum(sim.forcing.hydro_force[:, ax])) / unit
+        return {"window": window, "phi": phi, "K": K, "K_std": float(std[ax]) / unit,
+                "K_reference": ref, "error": abs(K / ref - 1), "K_last_step": last,
                 "cells_per_diameter": 2 * a / h,
                 "K_from_pressure_gradient": sim.mean_pressure_gradient * np.prod(sim.grid.lengths)
                 / (6 * np.pi * scene.fluid.viscosity * a * U)}
@@ -100,11 +117,13 @@ class HofmannReference:
         a = float(st.radius[0])
         omega = st.angular_velocity[0]
         ax = int(np.argmax(np.abs(omega)))
-        T = float(sim.forcing.hydro_torque[0, ax])
-        ratio = -T / (8 * np.pi * sim.scene.fluid.viscosity * a**3 * omega[ax])
+        mean, std, window = _windowed(sim, "hydro_torque")
+        unit = -8 * np.pi * sim.scene.fluid.viscosity * a**3 * omega[ax]
+        ratio = float(mean[ax]) / unit
         phi = _solid_fraction(sim)
         ref = hofmann_torque_ratio(phi)
-        return {"phi": phi, "torque_ratio": ratio, "torque_ratio_reference": ref,
+        return {"window": window, "phi": phi, "torque_ratio": ratio,
+                "torque_ratio_std": abs(float(std[ax]) / unit), "torque_ratio_reference": ref,
                 "error": abs(ratio / ref - 1), "cells_per_diameter": 2 * a / min(sim.grid.spacing)}
 
 
@@ -134,11 +153,13 @@ class CouetteSphereReference:
         axis = np.cross(e_w, e_f)  # u = shear * z e_x has vorticity -shear e_y... sign below
         omega_exact = 0.5 * shear * axis  # curl(shear * x_w e_f) / 2 = shear/2 (e_w x e_f)
         st = sim.particles
-        omega = st.angular_velocity[0]
+        mean, std, window = _windowed(sim, "angular_velocity")
+        omega = mean
         a = float(st.radius[0])
         comp = int(np.argmax(np.abs(axis)))
         re_p = sim.scene.fluid.density * abs(shear) * a**2 / sim.scene.fluid.viscosity
-        return {"omega": float(omega[comp]), "omega_exact": float(omega_exact[comp]),
+        return {"window": window, "omega": float(omega[comp]), "omega_std": float(std[comp]),
+                "omega_exact": float(omega_exact[comp]),
                 "omega_over_half_shear": float(omega[comp] / omega_exact[comp]),
                 "error": abs(float(omega[comp] / omega_exact[comp]) - 1), "particle_reynolds": re_p,
                 "cells_per_diameter": 2 * a / min(g.spacing)}

@@ -59,7 +59,8 @@ class ParticleHistory:
         return self._buf[:self.count]
 
     def window(self, averaging: Averaging) -> np.ndarray:
-        """Boolean mask of the steps that start inside the window."""
+        """Boolean mask of the steps that start inside the window (a fractional window holds
+        at least the last step)."""
         r = self.rows
         if not len(r):
             return np.zeros(0, bool)
@@ -68,7 +69,10 @@ class ParticleHistory:
             begin = averaging.start
         else:
             begin = r[-1, 0] - averaging.fraction * (r[-1, 0] - t0[0])
-        return t0 >= begin * (1 - 1e-12)
+        mask = t0 >= begin * (1 - 1e-12)
+        if averaging.start is None and not mask.any():
+            mask[-1] = True  # a fraction of a short run: at least its last step
+        return mask
 
     def statistics(self, averaging: Averaging) -> dict:
         """Per track and quantity: mean, std, drift (3 components each), with the window."""
