@@ -21,21 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from ibmflow.config.loader import load_scene
-from ibmflow.fluid.analytic import rectangular_duct
+from ibmflow.fluid.analytic import square_duct_line
 from ibmflow.simulation import Simulation
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "duct_lift.yaml"
-
-
-def local_flow(zh: float, side: float, u_max: float) -> tuple[float, float]:
-    """Undisturbed velocity and half the vorticity (omega_y) at z/h on the centre line."""
-    a = side / 2
-    scale = u_max / float(rectangular_duct(a, a, np.array([0.0]), np.array([0.0]))[0])
-    z, e = zh * a, 1e-4 * a
-    u = float(rectangular_duct(a, a, np.array([0.0]), np.array([z]))[0]) * scale
-    up, um = (float(rectangular_duct(a, a, np.array([0.0]), np.array([z + s]))[0]) * scale
-              for s in (e, -e))
-    return u, 0.25 * (up - um) / e
 
 
 def run(kind: str, zh: float, cells, end: float, threads: int, length: float | None) -> dict:
@@ -45,7 +34,7 @@ def run(kind: str, zh: float, cells, end: float, threads: int, length: float | N
         lengths[0] = length * 2 * base.particles.groups[0].items[0].radius
     side = base.domain.lengths[2]
     u_max = 2.09626 * base.driving.value
-    u, om = local_flow(zh, side, u_max)
+    u, om = square_duct_line(zh, side, u_max)
     x, y = lengths[0] / 2, lengths[1] / 2
     scene = load_scene(EXAMPLE, [f"domain.lengths=[{','.join(map(str, lengths))}]",
         f"forcing.kind={kind}", f"domain.cells=[{','.join(map(str, cells))}]", f"time.end={end}",

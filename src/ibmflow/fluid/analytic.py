@@ -31,6 +31,18 @@ def rectangular_duct_flow_rate(a: float, b: float, dpdx: float = -1.0, mu: float
     return 4 * b * a**3 / (3 * mu) * (-dpdx) * (1 - 192 * a / (np.pi**5 * b) * s)
 
 
+def square_duct_line(z_over_h: float, side: float, u_max: float) -> tuple[float, float]:
+    """Undisturbed velocity and half the vorticity (the rotation rate of a free sphere, omega_y)
+    at z/h on the line from the axis of a square duct of ``side`` to the middle of a wall."""
+    a = side / 2
+    zero = np.array([0.0])
+    scale = u_max / float(rectangular_duct(a, a, zero, zero)[0])
+    z, e = z_over_h * a, 1e-4 * a
+    u = float(rectangular_duct(a, a, zero, np.array([z]))[0]) * scale
+    up, um = (float(rectangular_duct(a, a, zero, np.array([z + s]))[0]) * scale for s in (e, -e))
+    return u, 0.25 * (up - um) / e
+
+
 def rectangular_duct_figures(width: float, height: float) -> dict[str, float]:
     """u_max/u_bulk and Darcy friction factor times Re (both on hydraulic diameter, bulk velocity).
 
