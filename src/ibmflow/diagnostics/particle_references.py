@@ -51,7 +51,7 @@ def _windowed(sim, quantity: str) -> tuple[np.ndarray, np.ndarray, dict]:
         raise ValueError("the averaging window holds no step: shorten averaging.start")
     mean, var = np.zeros(3), np.zeros(3)
     for name, sl in sim.history.tracks:
-        n = len(range(*sl.indices(len(sim.particles))))
+        n = sl.stop - sl.start
         mean += n * np.asarray(stats[name][quantity]["mean"])
         var += (n * np.asarray(stats[name][quantity]["std"])) ** 2
     return mean, np.sqrt(var), stats["window"]

@@ -48,10 +48,12 @@ class ParticleHistory:
             self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
         row = self._buf[self.count]
         row[0], row[1] = time, dt
-        for k, (_, sl) in enumerate(self.tracks):
-            o = 2 + 12 * k
-            for q, arr in enumerate((force, torque, state.velocity, state.angular_velocity)):
-                row[o + 3 * q:o + 3 * q + 3] = np.mean(arr[sl], axis=0)
+        per = np.stack([force, torque, state.velocity, state.angular_velocity], axis=1)  # (N, 4, 3)
+        if self.per_particle:
+            row[2:] = per.reshape(-1)
+        else:
+            for k, (_, sl) in enumerate(self.tracks):
+                row[2 + 12 * k:14 + 12 * k] = per[sl].mean(axis=0).reshape(-1)
         self.count += 1
 
     @property

@@ -58,24 +58,20 @@ def wall_shear_stress(sim) -> float | None:
     return total / count if count else None
 
 
-def lift_force(sim) -> float | None:
-    """Total hydrodynamic force on the particles along the first wall-normal axis (else y), N."""
-    forcing = getattr(sim, "forcing", None)
-    if forcing is None:
-        return None
-    walls = [a for a in range(3) if not sim.grid.periodic[a]]
-    axis = walls[0] if walls else 1
-    return float(np.sum(np.asarray(forcing.hydro_force)[:, axis]))
-
-
 def _hydro(name: str, axis: int) -> Callable:
     """The step's hydrodynamic force or torque on all particles together along ``axis``."""
     def value(sim) -> float | None:
         forcing = getattr(sim, "forcing", None)
-        if forcing is None or not sim.step_count:
+        if forcing is None:
             return None
         return float(np.sum(np.asarray(getattr(forcing, name))[:, axis]))
     return value
+
+
+def lift_force(sim) -> float | None:
+    """Hydrodynamic force on all particles along the first wall-normal axis (else y), N."""
+    walls = [a for a in range(3) if not sim.grid.periodic[a]]
+    return _hydro("hydro_force", walls[0] if walls else 1)(sim)
 
 
 def particle_kinetic_energy(sim) -> float | None:
