@@ -6,9 +6,16 @@ middle of the top wall, for each scheme, and prints the windowed f_L = F_L D_h^2
 (mean over the second half of the run, its spread and drift) and the zero crossing z_eq/h from
 the quadratic through the three positions (seed: 0.58).
 
+``--frame particle`` computes each position in a frame moving along the flow at the undisturbed
+local velocity there: the four walls slide at -u, the bulk velocity and the initial profile are
+shifted alike, and the sphere stays nearly still on the grid. Forces are frame-independent; the
+discretisation is not: a sphere crossing the grid (``--frame lab``) carries a larger error and
+a 50x larger step-to-step spread (docs/forcing.md, Galilean invariance).
+
     python benchmarks/seed_lift_profile.py [--schemes a,b] [--positions 0.5,0.6,0.7]
                                            [--cells 80,80,80] [--length 8] [--end 7e-6]
-                                           [--threads 2] [--json rows.json]
+                                           [--threads 2] [--frame lab|particle]
+                                           [--json rows.json]
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ from ibmflow.simulation import Simulation
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "duct_lift.yaml"
 
 
-def run(kind: str, zh: float, cells, end: float, threads: int, length: float | None) -> dict:
+def run(kind: str, zh: float, cells, end: float, threads: int, length: float | None,
+        frame: str = "lab") -> dict:
     base = load_scene(EXAMPLE)
     lengths = list(base.domain.lengths)
     if length is not None:
@@ -36,15 +44,20 @@ def run(kind: str, zh: float, cells, end: float, threads: int, length: float | N
     u_max = 2.09626 * base.driving.value
     u, om = square_duct_line(zh, side, u_max)
     x, y = lengths[0] / 2, lengths[1] / 2
+    U = u if frame == "particle" else 0.0
+    walls = {"kind": "wall", "low": {"velocity": [-U, 0, 0]}, "high": {"velocity": [-U, 0, 0]}}
+    bulk = base.driving.value - U
     scene = load_scene(EXAMPLE, [f"domain.lengths=[{','.join(map(str, lengths))}]",
         f"forcing.kind={kind}", f"domain.cells=[{','.join(map(str, cells))}]", f"time.end={end}",
+        f"domain.boundaries.y={walls}", f"domain.boundaries.z={walls}",
+        f"driving.value={bulk}", f"initial.bulk_velocity={bulk}",
         f"particles.groups.0.items.0.position=[{x},{y},{side / 2 * (1 + zh)}]",
-        f"particles.groups.0.items.0.velocity=[{u},0,0]",
+        f"particles.groups.0.items.0.velocity=[{u - U},0,0]",
         f"particles.groups.0.items.0.angular_velocity=[0,{om},0]"])
     t0 = time.perf_counter()
     sim = Simulation(scene, threads)
     ref = sim.run()["diagnostics"]["reference"]
-    return {"scheme": kind, "z_over_h": zh, "f_L": ref["f_L_z"], "f_L_std": ref["f_L_z_std"],
+    return {"scheme": kind, "frame": frame, "z_over_h": zh, "f_L": ref["f_L_z"], "f_L_std": ref["f_L_z_std"],
             "f_L_drift": ref["f_L_z_drift"], "steps": sim.step_count,
             "window_steps": ref["window"]["steps"], "u_p_over_u_max":
             ref["velocity_along_flow_over_u_max"], "reynolds_max": ref["reynolds_max"],
@@ -67,18 +80,20 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--length", type=float, default=None,
                     help="periodic length in diameters (default: the example's, 8)")
+    ap.add_argument("--frame", choices=("lab", "particle"), default="lab",
+                    help="grid frame: at rest with the walls, or moving with the local flow")
     ap.add_argument("--json", default=None, help="also write the rows here")
     a = ap.parse_args()
     cells = [int(c) for c in a.cells.split(",")]
     rows = []
-    print(f"grid {cells}, periodic length {a.length or 8:g} d, end {a.end:g} s, {a.threads} threads; "
-          "f_L windowed over the second half")
+    print(f"grid {cells}, periodic length {a.length or 8:g} d, end {a.end:g} s, {a.threads} threads, "
+          f"{a.frame} frame; f_L windowed over the second half")
     print(f"{'scheme':16s} {'z/h':>5s} {'f_L':>9s} {'std':>8s} {'drift':>9s} {'u_p/u_max':>9s} "
           f"{'s':>7s}")
     for kind in a.schemes.split(","):
         zs, fs = [], []
         for zh in (float(z) for z in a.positions.split(",")):
-            r = run(kind, zh, cells, a.end, a.threads, a.length)
+            r = run(kind, zh, cells, a.end, a.threads, a.length, a.frame)
             rows.append(r)
             zs.append(zh)
             fs.append(r["f_L"])

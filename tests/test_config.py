@@ -191,3 +191,15 @@ def test_committed_schema_matches_models():
 def test_schema_command(capsys):
     assert main(["schema"]) == 0
     assert json.loads(capsys.readouterr().out)["title"] == "ibmflow scene"
+
+
+def test_override_through_the_short_form_of_a_kind_section(example):
+    """``forcing: direct_forcing`` (the short form) takes ``--set forcing.kind=...`` and
+    ``--set forcing.iterations=...`` like the long form."""
+    from ibmflow.config.loader import load_scene
+
+    scene = load_scene(example("duct_lift.yaml"), ["forcing=direct_forcing",
+                                                   "forcing.kind=volume_fraction"])
+    assert scene.forcing.kind == "volume_fraction"
+    scene = load_scene(example("duct_lift.yaml"), ["forcing=direct_forcing", "forcing.iterations=3"])
+    assert scene.forcing.kind == "direct_forcing" and scene.forcing.iterations == 3

@@ -215,3 +215,34 @@ def test_prescribed_with_interactions_is_refused():
             "particles.groups.0.items.0.constraint=prescribed",
             "interactions=[{kind: spring_dashpot, normal_stiffness: 1.0, restitution: 0.9}]"])
     assert "prescribed" in exc.value.format()
+
+
+def _duct_frame(kind: str, frame_u: float, u_p: float, omega: float, zh: float, cells: int = 5):
+    """The seed's duct (Re 20) at ``cells`` per diameter and periodic length 4 d, computed in a
+    frame moving at frame_u along the flow (the four walls sliding at -frame_u, the bulk velocity
+    and the initial profile shifted alike), the sphere prescribed at u_p and omega (lab frame)."""
+    n, nx = 8 * cells, 4 * cells
+    walls = {"kind": "wall", "low": {"velocity": [-frame_u, 0, 0]},
+             "high": {"velocity": [-frame_u, 0, 0]}}
+    bulk = 0.957904 - frame_u
+    scene = load_scene(EXAMPLES / "duct_lift.yaml", [
+        f"forcing.kind={kind}", f"domain.cells=[{nx},{n},{n}]", "domain.lengths=[5e-6,10e-6,10e-6]",
+        f"domain.boundaries.y={walls}", f"domain.boundaries.z={walls}", "time.end=3.5e-6",
+        f"driving.value={bulk}", f"initial.bulk_velocity={bulk}",
+        f"particles.groups.0.items.0.position=[2.5e-6,5e-6,{5e-6 * (1 + zh)}]",
+        f"particles.groups.0.items.0.velocity=[{u_p - frame_u},0,0]",
+        f"particles.groups.0.items.0.angular_velocity=[0,{omega},0]",
+        "particles.groups.0.items.0.constraint=prescribed"])
+    return Simulation(scene, 2).run()["diagnostics"]["reference"]
+
+
+@pytest.mark.parametrize("kind", SCHEMES)
+def test_galilean_drag_in_a_frame_moving_with_the_flow(kind):
+    """Galilean invariance of the coupled discretisation: a sphere on the duct axis held 5 %
+    slower than the flow (u_max = 2.008 m/s) has the same windowed drag, within 1 %, when computed
+    in the lab (walls at rest, sphere crossing the grid) and in a frame moving with the fluid
+    (walls sliding, sphere slow on the grid), at 5 cells per diameter."""
+    lab = _duct_frame(kind, 0.0, 1.908, 0.0, 0.0)
+    moving = _duct_frame(kind, 2.008, 1.908, 0.0, 0.0)
+    assert lab["drag"] == pytest.approx(moving["drag"], rel=0.01), (lab["drag"], moving["drag"])
+    assert lab["drag"] > 0  # the slow sphere is pushed along the flow

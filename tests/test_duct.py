@@ -53,3 +53,33 @@ def test_pressure_gradient_driving_matches_bulk_driving(example):
     u_bulk = float(np.mean(s2.grid.interior(s2.fluid.u)))
     # same discrete steady state, so the bulk velocity agrees to the steady tolerance (1e-9 rate)
     assert u_bulk == pytest.approx(0.05, rel=1e-7)
+
+
+def _sliding(example, u_wall, extra=()):
+    """The square duct example with its four walls sliding at u_wall along x (a moving frame)."""
+    sets = [f"domain.boundaries.{ax}.{side}.velocity=[{u_wall},0,0]"
+            for ax in "yz" for side in ("low", "high")]
+    return load_scene(example("square_duct.yaml"), sets + list(extra))
+
+
+def test_duct_initial_field_in_a_moving_frame(example):
+    """With the walls sliding alike at U the laminar profile is U plus the duct profile of the
+    bulk velocity relative to the walls (Galilean invariance of White eq. 3-48): the flow rate is
+    the scene's, the field at the walls is U, and it equals the resting-wall field shifted by the
+    same bulk difference (the discrete flow rate of both is that of the sampled series)."""
+    ub = load_scene(example("square_duct.yaml")).driving.value
+    base = load_scene(example("square_duct.yaml"), ["initial.kind=duct", f"initial.bulk_velocity={ub}"])
+    rest = Simulation(base, 1)
+    moving = Simulation(_sliding(example, -0.7 * ub, [f"driving.value={0.3 * ub}",
+                                                      "initial.kind=duct",
+                                                      f"initial.bulk_velocity={0.3 * ub}"]), 1)
+    u0, u1 = rest.grid.interior(rest.fluid.u), moving.grid.interior(moving.fluid.u)
+    np.testing.assert_allclose(u1, u0 - 0.7 * ub, rtol=0, atol=1e-12 * ub)
+
+
+def test_duct_initial_field_refuses_unlike_walls(example):
+    from ibmflow.config.loader import ConfigError
+
+    with pytest.raises(ConfigError, match=r"domain\.boundaries\.z\.high\.velocity"):
+        load_scene(example("square_duct.yaml"), ["domain.boundaries.z.high.velocity=[0.1,0,0]",
+                                                  "initial.kind=duct", "initial.bulk_velocity=0.05"])

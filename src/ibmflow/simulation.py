@@ -77,11 +77,18 @@ class Simulation:
         self.grid = build_grid(scene)
         self.fluid = self.particles = self.forcing = self.dem = None
         self.history = None
+        self.wall_history = None  # per-step wall stresses, for the references that ask for them
         self.rho = self.nu = 0.0
         if scene.fluid is not None:
             self._build_fluid(scene)
         if scene.particles is not None:
             self._build_particles(scene)
+        ref = getattr(scene, "reference", None)
+        if ref is not None and self.fluid is not None and \
+                getattr(REGISTRIES["reference"].get(ref.kind), "wall_history", False):
+            from ibmflow.diagnostics.windowed import WallHistory
+
+            self.wall_history = WallHistory(self.grid, scene.fluid.viscosity)
         self.time = 0.0
         self.step_count = 0
         self.dt = 0.0
@@ -244,6 +251,8 @@ class Simulation:
         if self.history is not None:
             self.history.record(self.time, dt, self.particles, self.forcing.hydro_force,
                                 self.forcing.hydro_torque)
+        if self.wall_history is not None:
+            self.wall_history.record(self.time, dt, self.fluid.velocity)
         self._guard()
 
     def run(self) -> dict:
@@ -290,6 +299,8 @@ class Simulation:
             d.update({f"forcing/{k}": v for k, v in self.forcing.state_dict().items()})
         if self.history is not None:  # append-only: the last good state keeps only its length
             d["history/rows"] = self.history.rows
+        if self.wall_history is not None:
+            d["history/wall_rows"] = self.wall_history.rows
         rng = getattr(self, "rng", None)
         if isinstance(rng, np.random.Generator):
             import json
@@ -336,6 +347,8 @@ class Simulation:
             self.forcing.load_state_dict(sub("forcing"))
         if self.history is not None and "history/rows" in d:
             self.history.load_state_dict(sub("history"))
+        if self.wall_history is not None and "history/wall_rows" in d:
+            self.wall_history.load_state_dict(sub("history"))
         self.step_count, self.time = int(d["step"]), float(d["time"])
         self.dt, self.steady_rate = float(d["dt"]), float(d["steady_rate"])
         self.last_cfl = float(d.get("last_cfl", 0.0))
@@ -453,6 +466,9 @@ class Simulation:
         good = self._last_good
         if good is not None and "history/rows" in good:
             good = dict(good, **{"history/rows": self.history.rows[:good["history/rows"]].copy()})
+        if good is not None and "history/wall_rows" in good:
+            good = dict(good, **{"history/wall_rows":
+                                 self.wall_history.rows[:good["history/wall_rows"]].copy()})
         if good is not None and self.failure_checkpoint is not None:
             from ibmflow.output.checkpoint import write_checkpoint
 

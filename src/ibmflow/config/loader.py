@@ -76,6 +76,9 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
                 node[idx] = {}
             if isinstance(node, dict) and isinstance(node[idx], tuple):
                 node[idx] = list(node[idx])
+            if isinstance(node, dict) and isinstance(node[idx], str):
+                # the short form of a kind-tagged section (``forcing: direct_forcing``)
+                node[idx] = {"kind": node[idx]}
             node = node[idx]
 
 

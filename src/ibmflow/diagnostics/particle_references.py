@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from ibmflow.config.base import Model
 from ibmflow.registry import REGISTRIES
@@ -221,6 +222,9 @@ class DuctLiftReference:
             out[f"f_L_{ax}_drift"] = f["drift"][w] / scale
             # the position from the duct axis, in half-heights
             out[f"{ax}_over_h"] = (st.position[0, w] - 0.5 * g.lengths[w]) / (0.5 * g.lengths[w])
+        # the force along the flow (zero on a free sphere at steady state; the drag on a held one)
+        out["drag"] = tr["hydro_force"]["mean"][flow]
+        out["drag_std"] = tr["hydro_force"]["std"][flow]
         out["velocity_along_flow"] = tr["velocity"]["mean"][flow] - u_wall
         out["velocity_along_flow_over_u_max"] = out["velocity_along_flow"] / u_max
         out["angular_velocity"] = tr["angular_velocity"]["mean"]
@@ -266,4 +270,77 @@ class SettlingSphereReference:
                     "settling_velocity_drift": float(np.dot(v["drift"], e)),
                     "reynolds": re, "drag_coefficient": cd,
                     "schiller_naumann": 24 / re * (1 + 0.15 * re**0.687) if re else float("nan")})
+        return out
+
+
+def krieger_dougherty(phi: float, phi_max: float = 0.63, intrinsic: float = 2.5) -> float:
+    """Relative viscosity (1 - phi/phi_max)^(-[eta] phi_max) (Krieger & Dougherty 1959)."""
+    return float((1.0 - phi / phi_max) ** (-intrinsic * phi_max))
+
+
+@register("shear_rheology")
+class ShearRheologyReference:
+    """Relative viscosity of a sheared suspension (seed ch. 6): the walls of the one wall-bounded
+    axis slide apart at a velocity difference du, the shear rate is |du| / H, and
+    mu_r = <tau_w> / (mu gamma_dot) with tau_w the shear stress on the walls along du, the mean of
+    both walls, a dt-weighted mean over the ``averaging`` window with its spread, drift and the
+    strain gamma_dot T it covers. The reference is Krieger & Dougherty (1959) at the scene's solid
+    fraction phi (sum of the particle volumes over the box), phi_max and [eta] as given (the
+    seed's 0.63 and 2.5); ``error`` = |mu_r - mu_KD| / mu_KD. Without particles mu_r is 1."""
+
+    wall_history = True  # the Simulation records the wall stresses every step
+
+    class Params(Model):
+        kind: Literal["shear_rheology"] = "shear_rheology"
+        phi_max: float = Field(0.63, gt=0.0, lt=1.0, description="maximum packing fraction")
+        intrinsic_viscosity: float = Field(2.5, gt=0.0, description="[eta] (2.5: Einstein)")
+
+    @staticmethod
+    def check(params, scene):
+        if scene.fluid is None:
+            return [("fluid", "shear_rheology needs a fluid section")]
+        walls = [a for a, p in enumerate(scene.domain.periodic) if not p]
+        if len(walls) != 1:
+            return [("domain.boundaries", f"shear_rheology needs walls on exactly one axis "
+                                          f"(this scene has {len(walls)})")]
+        ax = "xyz"[walls[0]]
+        b = getattr(scene.domain.boundaries, ax)
+        du = np.subtract(b.high.velocity, b.low.velocity)
+        if not np.any(du):
+            return [(f"domain.boundaries.{ax}", "shear_rheology needs walls sliding at different "
+                                                "velocities (no shear otherwise)")]
+        return []
+
+    @staticmethod
+    def evaluate(params, sim) -> dict:
+        from ibmflow.diagnostics.windowed import windowed_series
+
+        g, hist = sim.grid, sim.wall_history
+        (a,) = [k for k in range(3) if not g.periodic[k]]
+        du = g.wall_velocity[a, 1] - g.wall_velocity[a, 0]
+        e = du / np.linalg.norm(du)
+        shear = float(np.linalg.norm(du)) / g.lengths[a]
+        mu = sim.scene.fluid.viscosity
+        st = sim.particles
+        phi = float(np.sum(st.volume)) / float(np.prod(g.lengths)) if st is not None else 0.0
+        kd = krieger_dougherty(phi, params.phi_max, params.intrinsic_viscosity)
+        out = {"shear_rate": shear, "phi": phi, "mu_r_krieger_dougherty": kd,
+               "mu_r_einstein": 1.0 + 2.5 * phi}
+        mask = hist.window(sim.scene.averaging)
+        if not np.any(mask):
+            out["window"] = {"steps": 0}
+            return out
+        r = hist.rows[mask]
+        # mu du_e/dx_a at each wall (x_a the wall axis): the shear stress, the same at both
+        low, high = r[:, 2:5] @ e, r[:, 5:8] @ e
+        tau = 0.5 * (low + high)
+        s = windowed_series(tau / (mu * shear), r[:, 1], r[:, 0])
+        t0 = float(r[0, 0] - r[0, 1])
+        out.update({"window": {"start": t0, "end": float(r[-1, 0]), "steps": int(len(r)),
+                               "duration": float(r[-1, 0]) - t0,
+                               "strain": shear * (float(r[-1, 0]) - t0)},
+                    "mu_r": s["mean"], "mu_r_std": s["std"], "mu_r_drift": s["drift"],
+                    "mu_r_low_wall": float(np.sum(low * r[:, 1]) / np.sum(r[:, 1])) / (mu * shear),
+                    "mu_r_high_wall": float(np.sum(high * r[:, 1]) / np.sum(r[:, 1])) / (mu * shear),
+                    "error": abs(s["mean"] - kd) / kd})
         return out

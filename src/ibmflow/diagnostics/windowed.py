@@ -61,20 +61,7 @@ class ParticleHistory:
         return self._buf[:self.count]
 
     def window(self, averaging: Averaging) -> np.ndarray:
-        """Boolean mask of the steps that start inside the window (a fractional window holds
-        at least the last step)."""
-        r = self.rows
-        if not len(r):
-            return np.zeros(0, bool)
-        t0 = r[:, 0] - r[:, 1]  # the time each step starts at
-        if averaging.start is not None:
-            begin = averaging.start
-        else:
-            begin = r[-1, 0] - averaging.fraction * (r[-1, 0] - t0[0])
-        mask = t0 >= begin * (1 - 1e-12)
-        if averaging.start is None and not mask.any():
-            mask[-1] = True  # a fraction of a short run: at least its last step
-        return mask
+        return _window(self.rows, averaging)
 
     def statistics(self, averaging: Averaging) -> dict:
         """Per track and quantity: mean, std, drift (3 components each), with the window."""
@@ -112,5 +99,87 @@ class ParticleHistory:
         self.count = len(rows)
 
 
+def _window(r: np.ndarray, averaging: Averaging) -> np.ndarray:
+    """Boolean mask of the steps (rows t_end, dt, ...) that start inside the window (a fractional
+    window holds at least the last step)."""
+    if not len(r):
+        return np.zeros(0, bool)
+    t0 = r[:, 0] - r[:, 1]  # the time each step starts at
+    if averaging.start is not None:
+        begin = averaging.start
+    else:
+        begin = r[-1, 0] - averaging.fraction * (r[-1, 0] - t0[0])
+    mask = t0 >= begin * (1 - 1e-12)
+    if averaging.start is None and not mask.any():
+        mask[-1] = True  # a fraction of a short run: at least its last step
+    return mask
+
+
 def _wmean(x: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.sum(x * w[:, None], axis=0) / np.sum(w)
+
+
+class WallHistory:
+    """Per-step wall shear stresses: for each wall-bounded axis a, at its low and high wall, the
+    plane mean of mu du_c/dx_a at the wall for each component c (wall-normal: 0). With the
+    reflected ghost u_g = 2 u_w - u_1 the wall gradient is 2 (u_1 - u_w) / h at the low wall and
+    2 (u_w - u_N) / h at the high one. Rows: t_end, dt, then 6 per wall axis (low c0..c2, high)."""
+
+    def __init__(self, grid, mu: float):
+        self.grid, self.mu = grid, mu
+        self.axes = [a for a in range(3) if not grid.periodic[a]]
+        self.width = 2 + 6 * len(self.axes)
+        self._buf = np.zeros((256, self.width))
+        self.count = 0
+
+    def stresses(self, velocity) -> np.ndarray:
+        g = self.grid
+        out = np.zeros(6 * len(self.axes))
+        for k, a in enumerate(self.axes):
+            h, n = g.spacing[a], g.cells[a]
+            for c in range(3):
+                if c == a:
+                    continue
+                comp = velocity[c]
+                for side, first, sign in ((0, 1, 1.0), (1, n, -1.0)):
+                    sl = [slice(1, -1)] * 3
+                    sl[a] = first
+                    u1 = float(np.mean(comp[tuple(sl)]))
+                    out[6 * k + 3 * side + c] = sign * self.mu * 2.0 * (u1 - g.wall_velocity[a, side, c]) / h
+        return out
+
+    def record(self, time: float, dt: float, velocity) -> None:
+        if self.count == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        row = self._buf[self.count]
+        row[0], row[1] = time, dt
+        row[2:] = self.stresses(velocity)
+        self.count += 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._buf[:self.count]
+
+    def window(self, averaging: Averaging) -> np.ndarray:
+        return _window(self.rows, averaging)
+
+    def state_dict(self) -> dict:
+        return {"wall_rows": self.rows.copy()}
+
+    def load_state_dict(self, d) -> None:
+        rows = np.asarray(d["wall_rows"], float).reshape(-1, self.width)
+        self._buf = np.zeros((max(256, 2 * len(rows)), self.width))
+        self._buf[:len(rows)] = rows
+        self.count = len(rows)
+
+
+def windowed_series(x: np.ndarray, dt: np.ndarray, t_end: np.ndarray) -> dict:
+    """dt-weighted mean, std and drift (second half minus first) of a per-step series."""
+    mid = 0.5 * (float(t_end[0] - dt[0]) + float(t_end[-1]))
+    first = (t_end - 0.5 * dt) < mid
+    mean = float(np.sum(x * dt) / np.sum(dt))
+    std = float(np.sqrt(np.sum((x - mean) ** 2 * dt) / np.sum(dt)))
+    drift = (float(np.sum(x[~first] * dt[~first]) / np.sum(dt[~first])
+                   - np.sum(x[first] * dt[first]) / np.sum(dt[first]))
+             if np.any(first) and np.any(~first) else math.nan)
+    return {"mean": mean, "std": std, "drift": drift}

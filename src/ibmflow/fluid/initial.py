@@ -130,16 +130,31 @@ class LinearShear:
 @register("duct")
 class LaminarDuct:
     """Fully developed laminar flow in a rectangular duct (White eq. 3-48) at a given bulk velocity,
-    along the one periodic axis."""
+    along the one periodic axis. The four walls may slide alike along the flow (a frame moving
+    with a particle): the profile is then the walls' velocity plus the duct profile of the bulk
+    velocity relative to them."""
 
     class Params(Model):
         kind: Literal["duct"] = "duct"
-        bulk_velocity: Velocity = Field(..., description="mean velocity along the periodic axis")
+        bulk_velocity: Velocity = Field(..., description="mean velocity along the periodic axis "
+                                        "(in the grid's frame)")
 
     @staticmethod
     def check(params, scene) -> list[tuple[str, str]]:
-        if sum(scene.domain.periodic) != 1:
+        per = scene.domain.periodic
+        if sum(per) != 1:
             return [("initial.kind", "duct needs walls on exactly two axes and one periodic axis")]
+        fa = per.index(True)
+        names = "xyz"
+        walls = [(names[a], side, getattr(getattr(scene.domain.boundaries, names[a]), side).velocity)
+                 for a in range(3) if not per[a] for side in ("low", "high")]
+        ref = walls[0][2]
+        for ax, side, vel in walls:
+            if any(vel[c] != (ref[fa] if c == fa else 0.0) for c in range(3)):
+                return [(f"domain.boundaries.{ax}.{side}.velocity",
+                         f"duct needs the four walls at rest or sliding alike along the flow axis "
+                         f"{names[fa]} (got {list(vel)} here, {list(ref)} on "
+                         f"{walls[0][0]}.{walls[0][1]})")]
         return []
 
     @staticmethod
@@ -147,9 +162,10 @@ class LaminarDuct:
         (fa,) = [a for a in range(3) if grid.periodic[a]]
         wa, wb = [a for a in range(3) if a != fa]
         ha, hb = grid.lengths[wa] / 2, grid.lengths[wb] / 2
+        u_wall = float(grid.wall_velocity[wa, 0, fa])
         X = component_mesh(grid, fa)
         u = analytic.rectangular_duct(ha, hb, X[wa] - ha, X[wb] - hb)
         q = analytic.rectangular_duct_flow_rate(ha, hb)
         out = [np.zeros(grid.shape) for _ in range(3)]
-        out[fa][...] = u * params.bulk_velocity / (q / (4 * ha * hb))
+        out[fa][...] = u_wall + u * (params.bulk_velocity - u_wall) / (q / (4 * ha * hb))
         return tuple(out)
