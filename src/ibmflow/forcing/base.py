@@ -61,6 +61,16 @@ class ForcingScheme:
     def update_geometry(self, state, origin, alpha, B) -> None:
         """Called once per step after the shared boxes and volume fractions are computed."""
 
+    def begin_stage(self, stage: int, adt: float) -> None:
+        """Called before ``apply`` in each RK stage (0, 1, 2) with its alpha * dt."""
+
+    def state_dict(self) -> dict:
+        """Arrays a bitwise restart needs (a solver's warm start); none by default."""
+        return {}
+
+    def load_state_dict(self, d: dict) -> None:
+        pass
+
     def apply(self, fields, state, adt: float, groups) -> tuple[np.ndarray, np.ndarray]:
         """Force the fluid in ``fields``; return (force, torque) given to the fluid, (N, 3) each."""
         raise NotImplementedError

@@ -92,6 +92,7 @@ class ParticleCoupling:
         self._grouped_at = st.position.copy()
 
     def _hook(self, fields, stage: int, adt: float) -> None:
+        self.scheme.begin_stage(stage, adt)
         f, t = self.scheme.apply(fields, self.state, adt, self._groups)
         self.fluid_force_last = f
         self._stage_force += adt * f
@@ -168,6 +169,7 @@ class ParticleCoupling:
              "accel": self._accel.copy(), "alpha": self._alpha.copy()}
         if self._inside_prev is not None:
             d["inside_lin"], d["inside_ang"] = (a.copy() for a in self._inside_prev)
+        d.update({f"scheme_{k}": v.copy() for k, v in self.scheme.state_dict().items()})
         return d
 
     def load_state_dict(self, d) -> None:
@@ -179,3 +181,5 @@ class ParticleCoupling:
                 setattr(self, attr, np.array(d[key]))
         self._inside_prev = ((np.array(d["inside_lin"]), np.array(d["inside_ang"]))
                              if "inside_lin" in d else None)
+        self.scheme.load_state_dict({k[len("scheme_"):]: np.array(v) for k, v in d.items()
+                                     if k.startswith("scheme_")})

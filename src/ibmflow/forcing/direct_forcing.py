@@ -1,11 +1,16 @@
 """Direct forcing with a regularised delta kernel (Uhlmann 2005; multi-direct forcing, Breugem 2012).
 
 Lagrangian markers cover each sphere at about one grid spacing apart (Uhlmann's N_L ~ pi/3 (12
-r^2/h^2 + 1)), optionally retracted inwards by ``retraction`` h (Breugem 2012: 0.3 h). Per RK stage
-and iteration: interpolate the predicted velocity to the markers with the kernel (seed eqs. 41–42),
+r^2/h^2 + 1)), optionally retracted inwards by ``retraction`` h (Breugem 2012: 0.3 h). Per RK stage:
+interpolate the predicted velocity to the markers with the kernel (seed eqs. 41–42),
 F = (U_d - U) / dt (44–45), spread F back to the grid (46) with the marker volume
-dV_l = pi h (12 r^2 + h^2) / (3 N_L). The kernel's discrete partition of unity makes the grid force
-equal to the marker force to round-off (momentum exchange).
+dV_l = pi h (12 r^2 + h^2) / (3 N_L). Neighbouring markers share grid nodes, so one such pass
+leaves a slip at the markers. ``solver: cg`` (default) solves the markers' coupled system for the
+forces that remove it to a relative residual ``tolerance`` (conjugate gradients, as in the
+implicit marker systems of Taira & Colonius 2007 and Kempe & Froehlich 2012); ``solver: passes``
+repeats the pass ``iterations`` times (multi-direct forcing, Luo et al. 2007, Breugem 2012),
+whose slip left over is proportional to dt (docs/forcing.md). The kernel's discrete partition of
+unity makes the grid force equal to the marker force to round-off (momentum exchange).
 """
 
 from __future__ import annotations
@@ -26,30 +31,56 @@ _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
 
 def sphere_markers(n: int) -> np.ndarray:
-    """n nearly uniform unit vectors (Fibonacci lattice, Gonzalez 2010)."""
-    k = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * k / n
-    phi = np.pi * (1.0 + 5.0**0.5) * k
-    s = np.sqrt(1.0 - z * z)
-    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+    """About n nearly uniform unit vectors, 6 m^2 with m = round(sqrt(n / 6)): cell centres of an
+    m x m equiangular grid on each face of the cube, projected onto the sphere (Ronchi, Iacono &
+    Paolucci 1996). The set is symmetric under reflection of each axis and under permutation of
+    the axes, so a sphere on a symmetry plane of the flow feels no force across it from the
+    layout of its markers (a Fibonacci lattice has no such symmetry)."""
+    m = max(1, int(round((n / 6.0) ** 0.5)))
+    t = np.tan(0.25 * np.pi * (-1.0 + (2.0 * np.arange(m) + 1.0) / m))
+    a, b = (g.ravel() for g in np.meshgrid(t, t, indexing="ij"))
+    one = np.ones_like(a)
+    faces = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            p = np.empty((a.size, 3))
+            p[:, axis] = sign * one
+            p[:, (axis + 1) % 3] = a
+            p[:, (axis + 2) % 3] = b
+            faces.append(p)
+    pts = np.concatenate(faces)
+    return pts / np.linalg.norm(pts, axis=1)[:, None]
 
 
 @nb.njit(**_JIT)
-def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, kind, IDX, W):
+def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, kind, B, IDX, W,
+                    LOC):
     """Per marker and component: wrapped node indices (-1 outside a wall) and kernel weights along
-    each axis, IDX[l, c, axis, :] and W[l, c, axis, :]; computed once per step (seed eqs. 41-43)."""
+    each axis, IDX[l, c, axis, :] and W[l, c, axis, :]; computed once per step (seed eqs. 41-43).
+    LOC holds the same nodes as indices into a particle's local box of B nodes per axis (the
+    wrapped interior index where a periodic axis is shorter than the box), for the marker
+    system's matrix-free products."""
     for p in prange(position.shape[0]):
         idx = np.empty(4, dtype=np.int64)
         w = np.empty(4)
         for l in range(mk_start[p], mk_start[p + 1]):
             for c in range(3):
                 for a in range(3):
+                    off = 0.0 if c == a else -0.5
+                    base = int(np.floor(position[p, a] / spacing[a] - off)) - B // 2 + 1
                     x = position[p, a] + mk_r[l] * mk_dir[l, a]
-                    n = weights_1d(x, spacing[a], 0.0 if c == a else -0.5, kind, idx, w)
+                    n = weights_1d(x, spacing[a], off, kind, idx, w)
                     for m in range(n):
-                        IDX[l, c, a, m] = wrap_index(idx[m], cells[a], periodic[a],
-                                                     cells[a] - (1 if (c == a and not periodic[a]) else 0))
+                        I = wrap_index(idx[m], cells[a], periodic[a],
+                                       cells[a] - (1 if (c == a and not periodic[a]) else 0))
+                        IDX[l, c, a, m] = I
                         W[l, c, a, m] = w[m]
+                        if I < 0:
+                            LOC[l, c, a, m] = -1
+                        elif periodic[a] and B >= cells[a]:
+                            LOC[l, c, a, m] = I - 1
+                        else:
+                            LOC[l, c, a, m] = idx[m] - base
 
 
 @nb.njit(**_JIT)
@@ -99,17 +130,171 @@ def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_
             torque[p, d] = ts[d]
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _interp(f, ix, iy, iz, wx, wy, wz, nx):
+    U = 0.0
+    for a in range(nx):
+        if ix[a] < 0:
+            continue
+        for b in range(nx):
+            if iy[b] < 0:
+                continue
+            wab = wx[a] * wy[b]
+            for e in range(nx):
+                if iz[e] >= 0:
+                    U += wab * wz[e] * f[ix[a], iy[b], iz[e]]
+    return U
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _spread(f, ix, iy, iz, wx, wy, wz, nx, val):
+    for a in range(nx):
+        if ix[a] < 0:
+            continue
+        for b in range(nx):
+            if iy[b] < 0:
+                continue
+            wab = wx[a] * wy[b] * val
+            for e in range(nx):
+                if iz[e] >= 0:
+                    f[ix[a], iy[b], iz[e]] += wab * wz[e]
+
+
+@nb.njit(**_JIT)
+def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, IDX, W,
+                     LOC, dims, nx, h3, tol, maxit, X, warm, force, torque, iters):
+    """Marker forces that meet u = U_d at every marker of ``members`` to a relative residual
+    ``tol``: per particle and component the system (dV/h^3) W W^T x = U_d - W u (W the kernel
+    interpolation, W^T the spreading) by Jacobi-preconditioned conjugate gradients, matrix-free
+    in the particle's local box, from the guess ``warm`` X (the same stage of the last step,
+    rescaled); then u += (dV/h^3) W^T x, and X holds x. Writes the impulse per unit density."""
+    for m in prange(members.shape[0]):
+        p = members[m]
+        n0, n1 = mk_start[p], mk_start[p + 1]
+        nl = n1 - n0
+        buf = np.zeros((dims[0], dims[1], dims[2]))
+        b = np.zeros(nl)
+        x = np.zeros(nl)
+        r = np.zeros(nl)
+        d = np.zeros(nl)
+        q = np.zeros(nl)
+        z = np.zeros(nl)
+        dg = np.zeros(nl)
+        fs = np.zeros(3)
+        ts = np.zeros(3)
+        most = 0
+        for c in range(3):
+            f = u if c == 0 else (v if c == 1 else w)
+            scale = mk_dv[n0] / h3 if nl > 0 else 0.0  # one marker volume per particle
+            for k in range(nl):
+                l = n0 + k
+                rx, ry, rz = mk_r[l] * mk_dir[l, 0], mk_r[l] * mk_dir[l, 1], mk_r[l] * mk_dir[l, 2]
+                ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
+                b[k] = ud - _interp(f, IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2],
+                                    W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
+                # the diagonal (dV/h^3) sum w^2 over the nodes inside the domain
+                dd = scale
+                for a in range(3):
+                    s2 = 0.0
+                    for e in range(nx):
+                        if IDX[l, c, a, e] >= 0:
+                            s2 += W[l, c, a, e] * W[l, c, a, e]
+                    dd *= s2
+                dg[k] = 1.0 / dd if dd > 0.0 else 0.0  # a marker with no node inside: no force
+                if dd <= 0.0:
+                    b[k] = 0.0
+                x[k] = warm * X[l, c] if dd > 0.0 else 0.0
+            bb = 0.0
+            for k in range(nl):
+                bb += b[k] * b[k]
+            for k in range(nl):
+                r[k] = b[k]
+            if warm != 0.0:  # r = b - A x0
+                buf[:] = 0.0
+                for k in range(nl):
+                    l = n0 + k
+                    _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                            W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * x[k])
+                for k in range(nl):
+                    l = n0 + k
+                    r[k] -= _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                                    W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
+            rr = 0.0
+            rz = 0.0
+            for k in range(nl):
+                z[k] = dg[k] * r[k]
+                d[k] = z[k]
+                rr += r[k] * r[k]
+                rz += r[k] * z[k]
+            stop = tol * tol * bb
+            it = 0
+            while rr > stop and rz > 0.0 and it < maxit:
+                buf[:] = 0.0
+                for k in range(nl):
+                    l = n0 + k
+                    _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                            W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * d[k])
+                dq = 0.0
+                for k in range(nl):
+                    l = n0 + k
+                    q[k] = _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                                   W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
+                    dq += d[k] * q[k]
+                if dq <= 0.0:
+                    break
+                alpha = rz / dq
+                rr = 0.0
+                rzn = 0.0
+                for k in range(nl):
+                    x[k] += alpha * d[k]
+                    r[k] -= alpha * q[k]
+                    z[k] = dg[k] * r[k]
+                    rr += r[k] * r[k]
+                    rzn += r[k] * z[k]
+                beta = rzn / rz
+                rz = rzn
+                for k in range(nl):
+                    d[k] = z[k] + beta * d[k]
+                it += 1
+            most = max(most, it)
+            for k in range(nl):
+                l = n0 + k
+                _spread(f, IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2],
+                        W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * x[k])
+                rx, ry, rz = mk_r[l] * mk_dir[l, 0], mk_r[l] * mk_dir[l, 1], mk_r[l] * mk_dir[l, 2]
+                X[l, c] = x[k]
+                val = x[k] * mk_dv[l]
+                fs[c] += val
+                add_moment(ts, c, rx, ry, rz, val)
+        for e in range(3):
+            force[p, e] = fs[e]
+            torque[p, e] = ts[e]
+        iters[p] = most
+
+
 @REGISTRIES["forcing"].register("direct_forcing")
 class DirectForcing(ForcingScheme):
     stage = "pre_projection"
 
     class Params(CouplingParams):
         kind: Literal["direct_forcing"] = "direct_forcing"
+        virtual_mass: Annotated[float, Field(ge=0.0, le=4.0)] = Field(
+            2.0, description="virtual-mass coefficient C_V of the stabilised particle update "
+                             "(Schwarz et al. 2015); 2 for the solved marker system, which moves "
+                             "the kernel's shell of fluid with the particle within a step (C_V = 1 "
+                             "grows 3.5 % per step at density ratio 1.05, 5 cells per diameter)")
         kernel: Literal["peskin4", "roma3"] = Field("roma3", description="regularised delta kernel")
         retraction: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
             0.3, description="inward marker retraction in grid spacings (Breugem 2012: 0.3)")
+        solver: Literal["cg", "passes"] = Field(
+            "cg", description="cg: the marker system solved to `tolerance`; passes: `iterations` "
+                              "multi-direct forcing passes (Breugem 2012)")
+        tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(
+            1e-3, description="cg: relative residual of the marker velocities")
+        max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
+            50, description="cg: iterations per particle, component and stage at most")
         iterations: Annotated[int, Field(ge=1, le=20)] = Field(
-            2, description="multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
+            2, description="passes: multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
             1.0, description="marker spacing on the surface in grid spacings")
 
@@ -117,14 +302,20 @@ class DirectForcing(ForcingScheme):
         super().__init__(params, grid, rho_f)
         self.margin = SUPPORT[params.kernel] // 2 + 2
         self._radii = None
+        self.last_iterations = 0  # cg: the most iterations any particle needed, last stage
+        self._stage, self._adt = 0, 0.0
+        self._pending = None
 
     def update_geometry(self, state, origin, alpha, B) -> None:
         if self._radii is None or not np.array_equal(self._radii, state.radius):
             self._build_markers(state)
         g = self.grid
+        self.B = B
+        self.dims = np.array([g.cells[a] if g.periodic[a] and B >= g.cells[a] else B
+                              for a in range(3)], dtype=np.int64)
         marker_stencils(state.position, self.mk_start, self.mk_dir, self.mk_r, np.array(g.spacing),
-                        np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel],
-                        self.IDX, self.W)
+                        np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel], B,
+                        self.IDX, self.W, self.LOC)
 
     def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)
@@ -134,6 +325,7 @@ class DirectForcing(ForcingScheme):
             rm = r - self.params.retraction * h
             n = max(6, int(round(np.pi / 3 * (12 * rm**2 / hm**2 + 1))))
             dirs.append(sphere_markers(n))
+            n = len(dirs[-1])
             rs.append(np.full(n, rm))
             dvs.append(np.full(n, np.pi * h * (12 * rm**2 + h**2) / (3 * n)))
             starts.append(starts[-1] + n)
@@ -144,7 +336,35 @@ class DirectForcing(ForcingScheme):
         self._radii = state.radius.copy()
         nk = SUPPORT[self.params.kernel]
         self.IDX = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
+        self.LOC = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
         self.W = np.zeros((self.mk_r.size, 3, 3, nk))
+        self._iters = np.zeros(len(state.radius), np.int64)
+        self._X = np.zeros((3, self.mk_r.size, 3))  # cg: last marker solution per RK stage
+        self._X_adt = np.zeros(3)
+        if self._pending is not None:
+            self._take_pending()
+
+    def begin_stage(self, stage: int, adt: float) -> None:
+        self._stage, self._adt = stage, adt
+
+    def state_dict(self) -> dict:
+        if self.params.solver != "cg" or self._radii is None:
+            return {}
+        return {"marker_x": self._X, "marker_x_adt": self._X_adt}
+
+    def load_state_dict(self, d: dict) -> None:
+        if "marker_x" in d:  # taken up when the markers are built, or now if they are
+            self._pending = (np.array(d["marker_x"]), np.array(d["marker_x_adt"]))
+            if self._radii is not None:
+                self._take_pending()
+
+    def _take_pending(self) -> None:
+        X, adt = self._pending
+        if X.shape != self._X.shape:
+            raise ValueError(f"checkpoint forcing/scheme_marker_x has shape {X.shape}, these "
+                             f"markers need {self._X.shape}")
+        self._X[...], self._X_adt[...] = X, adt
+        self._pending = None
 
     def apply(self, fields, state, adt, groups):
         g = self.grid
@@ -153,6 +373,20 @@ class DirectForcing(ForcingScheme):
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         nx = SUPPORT[self.params.kernel]
+        if self.params.solver == "cg":
+            k = self._stage
+            warm = adt / self._X_adt[k] if self._X_adt[k] > 0.0 else 0.0
+            for members in groups:
+                force_markers_cg(*fields, members, state.velocity, state.angular_velocity,
+                                 self.mk_start, self.mk_dir, self.mk_r, self.mk_dv, self.IDX,
+                                 self.W, self.LOC, self.dims, nx, g.cell_volume,
+                                 self.params.tolerance, self.params.max_iterations,
+                                 self._X[k], warm, fp, tp, self._iters)
+                force[members] += fp[members]
+                torque[members] += tp[members]
+            self._X_adt[k] = adt
+            self.last_iterations = int(self._iters.max(initial=0))
+            return self.rho_f * force / adt, self.rho_f * torque / adt
         for _ in range(self.params.iterations):
             for members in groups:
                 force_markers(*fields, members, state.velocity, state.angular_velocity,
