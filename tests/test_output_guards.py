@@ -133,3 +133,20 @@ def test_cli_exits_3_with_the_message(tmp_path, example, capsys):
     err = capsys.readouterr().err
     assert "error: unstable at step 1" in err and "CFL number" in err and "last_good.h5" in err
     assert not (tmp_path / "summary.json").exists()
+
+
+def test_a_sphere_through_a_wall_stops_the_run_naming_it(example):
+    """A heavy sphere settling onto the floor with no contact model: once it is half its radius
+    into the wall the run stops, naming the particle, the wall and the missing contact model,
+    instead of going on (and exiting 0) with the sphere inside the wall."""
+    import pytest
+
+    from ibmflow.config.loader import load_scene
+    from ibmflow.simulation import InstabilityError, Simulation
+
+    scene = load_scene(example("settling_sphere.yaml"), [
+        "domain.cells=[8,8,24]", "forcing.kind=volume_fraction", "time.end=30",
+        "particles.groups.0.items.0.position=[2.0,2.0,1.2]", "averaging.start=0"])
+    with pytest.raises(InstabilityError, match=r"particle 0 has gone through the low z wall.*"
+                                               r"no contact model"):
+        Simulation(scene, 1).run()

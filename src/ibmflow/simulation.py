@@ -390,6 +390,7 @@ class Simulation:
                 if bad.size:
                     self._fail(f"particle {name}", f"non-finite particle {name}",
                                where=f"particle {bad[0][0]} ({len(bad)} values)")
+            self._guard_walls()
         if self.fluid is None:
             if self.guard.keep_last_good:
                 self._keep_last_good()
@@ -418,6 +419,28 @@ class Simulation:
                                          f"{threshold:.3g} 1/s", where=self._where_divergence())
         if self.guard.keep_last_good:
             self._keep_last_good()
+
+    def _guard_walls(self) -> None:
+        """A sphere more than half its radius into a wall has gone through it: nothing in the
+        scene keeps it out (no contact model) or the contact model is far too soft."""
+        st, g = self.particles, self.grid
+        for a in range(3):
+            if g.periodic[a] or not len(st):
+                continue
+            x, r = st.position[:, a], st.radius
+            depth = np.maximum(r - x, x - (g.lengths[a] - r))  # overlap with the nearer wall
+            i = int(np.argmax(depth / r))
+            if depth[i] > 0.5 * r[i]:
+                side = "low" if x[i] < 0.5 * g.lengths[a] else "high"
+                hint = ("; the scene has no contact model, so nothing keeps spheres out of walls: "
+                        "add one under interactions" if not self.scene.interactions else
+                        "; the contact model is too soft for this impact")
+                self._fail("particle position",
+                           f"particle {i} has gone through the {side} {'xyz'[a]} wall (its "
+                           f"centre is {abs(x[i] - (0 if side == 'low' else g.lengths[a])):.4g} m "
+                           f"from it, {'outside' if depth[i] > r[i] else 'inside'} the box, "
+                           f"radius {r[i]:.4g} m){hint}",
+                           where=f"x = ({', '.join(f'{c:.4g}' for c in st.position[i])}) m")
 
     def _at(self, idx, comp: int | None = None) -> str:
         """Interior index ``idx`` of velocity component ``comp`` (None: a cell centre) and where

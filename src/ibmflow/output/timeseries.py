@@ -1,25 +1,45 @@
 """The scalar time series of a run: ``timeseries.csv`` (step, time, then one column per quantity).
 
-The file is rewritten atomically at each record, so it is always complete; a restarted run keeps
-the rows up to its checkpoint's step and goes on from there.
+Each record appends one line, flushed and fsynced, so a record costs the same however long the
+file is. A line cut short by a crash is no record: the reader drops a last line without its
+newline or with the wrong number of fields. A restarted run rewrites the file once, atomically,
+with the rows up to its checkpoint's step, and appends from there.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import os
 from pathlib import Path
 
 from ibmflow.output.atomic import atomic_path
 
 
+def _parse(text: str) -> tuple[list[str], list[list[float]]]:
+    lines = text.split("\n")
+    complete = lines[:-1]  # the part after the last newline is a line cut short, or empty
+    reader = csv.reader(complete)
+    header = next(reader, [])
+    rows = []
+    for r in reader:
+        if len(r) != len(header):
+            break  # a torn record
+        rows.append([float(x) if x != "" else float("nan") for x in r])
+    return header, rows
+
+
 def read_timeseries(path: str | Path) -> tuple[list[str], list[list[float]]]:
     """(columns, rows) of a timeseries.csv; empty cells (quantity n/a) come back as NaN."""
     with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [[float(x) if x != "" else float("nan") for x in r] for r in reader]
-    return header, rows
+        return _parse(fh.read())
+
+
+def _line(row) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(
+        [int(row[0])] + ["" if x is None or x != x else repr(float(x)) for x in row[1:]])
+    return buf.getvalue()
 
 
 class TimeSeriesWriter:
@@ -28,27 +48,29 @@ class TimeSeriesWriter:
         self.columns = ["step", "time"] + list(quantities)
         self.quantities = list(quantities)
         self.cache = cache
-        self.rows: list[list] = []
+        self.last_step: int | None = None
+        rows: list[list[float]] = []
         if start_step > 0 and self.path.exists():  # a restart: keep what the run had written
-            header, rows = read_timeseries(self.path)
+            header, old = read_timeseries(self.path)
             if header == self.columns:
-                self.rows = [r for r in rows if r[0] <= start_step]
+                rows = [r for r in old if r[0] <= start_step]
+        head = io.StringIO()
+        csv.writer(head, lineterminator="\n").writerow(self.columns)
+        with atomic_path(self.path) as tmp:
+            tmp.write_text(head.getvalue() + "".join(_line(r) for r in rows))
+        if rows:
+            self.last_step = int(rows[-1][0])
 
     def __call__(self, sim) -> None:
-        if self.rows and self.rows[-1][0] == sim.step_count:
+        if self.last_step == sim.step_count:
             return
         vals = self.cache.get(sim, self.quantities)
-        self.rows.append([sim.step_count, sim.time] + [vals[q] for q in self.quantities])
-        self.write()
-
-    def write(self) -> None:
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(self.columns)
-        for r in self.rows:
-            w.writerow([int(r[0])] + ["" if x is None or x != x else repr(float(x)) for x in r[1:]])
-        with atomic_path(self.path) as tmp:
-            tmp.write_text(buf.getvalue())
+        line = _line([sim.step_count, sim.time] + [vals[q] for q in self.quantities])
+        with open(self.path, "a", newline="") as fh:
+            fh.write(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.last_step = sim.step_count
 
     def close(self, sim, ok: bool) -> None:
         if ok:
