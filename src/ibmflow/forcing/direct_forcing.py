@@ -290,7 +290,7 @@ class DirectForcing(ForcingScheme):
             "cg", description="cg: the marker system solved to `tolerance`; passes: `iterations` "
                               "multi-direct forcing passes (Breugem 2012)")
         tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(
-            1e-3, description="cg: relative residual of the marker velocities")
+            1e-6, description="cg: relative residual of the marker velocities")
         max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
             50, description="cg: iterations per particle, component and stage at most")
         iterations: Annotated[int, Field(ge=1, le=20)] = Field(
