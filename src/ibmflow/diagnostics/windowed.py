@@ -32,29 +32,20 @@ def group_slices(particles_cfg) -> list[tuple[str, slice]]:
     return out
 
 
-class ParticleHistory:
-    """Per-step records of the tracks (particles, or group means) and their windowed statistics."""
+class _Rows:
+    """An append-only table of per-step rows (t_end, dt, ...), grown by doubling."""
 
-    def __init__(self, n: int, groups: list[tuple[str, slice]]):
-        self.per_particle = n <= PER_PARTICLE_MAX
-        self.tracks = ([(f"particle{i}", slice(i, i + 1)) for i in range(n)] if self.per_particle
-                       else list(groups))
-        self.width = 2 + 12 * len(self.tracks)  # t_end, dt, then 4 vectors per track
+    width = 2
+
+    def _init_rows(self) -> None:
         self._buf = np.zeros((256, self.width))
         self.count = 0
 
-    def record(self, time: float, dt: float, state, force, torque) -> None:
+    def _next_row(self) -> np.ndarray:
         if self.count == len(self._buf):
             self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
-        row = self._buf[self.count]
-        row[0], row[1] = time, dt
-        per = np.stack([force, torque, state.velocity, state.angular_velocity], axis=1)  # (N, 4, 3)
-        if self.per_particle:
-            row[2:] = per.reshape(-1)
-        else:
-            for k, (_, sl) in enumerate(self.tracks):
-                row[2 + 12 * k:14 + 12 * k] = per[sl].mean(axis=0).reshape(-1)
         self.count += 1
+        return self._buf[self.count - 1]
 
     @property
     def rows(self) -> np.ndarray:
@@ -62,6 +53,33 @@ class ParticleHistory:
 
     def window(self, averaging: Averaging) -> np.ndarray:
         return _window(self.rows, averaging)
+
+    def _load_rows(self, rows) -> None:
+        rows = np.asarray(rows, float).reshape(-1, self.width)
+        self._buf = np.zeros((max(256, 2 * len(rows)), self.width))
+        self._buf[:len(rows)] = rows
+        self.count = len(rows)
+
+
+class ParticleHistory(_Rows):
+    """Per-step records of the tracks (particles, or group means) and their windowed statistics."""
+
+    def __init__(self, n: int, groups: list[tuple[str, slice]]):
+        self.per_particle = n <= PER_PARTICLE_MAX
+        self.tracks = ([(f"particle{i}", slice(i, i + 1)) for i in range(n)] if self.per_particle
+                       else list(groups))
+        self.width = 2 + 12 * len(self.tracks)  # t_end, dt, then 4 vectors per track
+        self._init_rows()
+
+    def record(self, time: float, dt: float, state, force, torque) -> None:
+        row = self._next_row()
+        row[0], row[1] = time, dt
+        per = np.stack([force, torque, state.velocity, state.angular_velocity], axis=1)  # (N, 4, 3)
+        if self.per_particle:
+            row[2:] = per.reshape(-1)
+        else:
+            for k, (_, sl) in enumerate(self.tracks):
+                row[2 + 12 * k:14 + 12 * k] = per[sl].mean(axis=0).reshape(-1)
 
     def statistics(self, averaging: Averaging) -> dict:
         """Per track and quantity: mean, std, drift (3 components each), with the window."""
@@ -93,10 +111,7 @@ class ParticleHistory:
         return {"rows": self.rows.copy()}
 
     def load_state_dict(self, d) -> None:
-        rows = np.asarray(d["rows"], float).reshape(-1, self.width)
-        self._buf = np.zeros((max(256, 2 * len(rows)), self.width))
-        self._buf[:len(rows)] = rows
-        self.count = len(rows)
+        self._load_rows(d["rows"])
 
 
 def _window(r: np.ndarray, averaging: Averaging) -> np.ndarray:
@@ -119,7 +134,7 @@ def _wmean(x: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.sum(x * w[:, None], axis=0) / np.sum(w)
 
 
-class WallHistory:
+class WallHistory(_Rows):
     """Per-step wall shear stresses: for each wall-bounded axis a, at its low and high wall, the
     plane mean of mu du_c/dx_a at the wall for each component c (wall-normal: 0). With the
     reflected ghost u_g = 2 u_w - u_1 the wall gradient is 2 (u_1 - u_w) / h at the low wall and
@@ -129,8 +144,7 @@ class WallHistory:
         self.grid, self.mu = grid, mu
         self.axes = [a for a in range(3) if not grid.periodic[a]]
         self.width = 2 + 6 * len(self.axes)
-        self._buf = np.zeros((256, self.width))
-        self.count = 0
+        self._init_rows()
 
     def stresses(self, velocity) -> np.ndarray:
         g = self.grid
@@ -149,28 +163,15 @@ class WallHistory:
         return out
 
     def record(self, time: float, dt: float, velocity) -> None:
-        if self.count == len(self._buf):
-            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
-        row = self._buf[self.count]
+        row = self._next_row()
         row[0], row[1] = time, dt
         row[2:] = self.stresses(velocity)
-        self.count += 1
-
-    @property
-    def rows(self) -> np.ndarray:
-        return self._buf[:self.count]
-
-    def window(self, averaging: Averaging) -> np.ndarray:
-        return _window(self.rows, averaging)
 
     def state_dict(self) -> dict:
         return {"wall_rows": self.rows.copy()}
 
     def load_state_dict(self, d) -> None:
-        rows = np.asarray(d["wall_rows"], float).reshape(-1, self.width)
-        self._buf = np.zeros((max(256, 2 * len(rows)), self.width))
-        self._buf[:len(rows)] = rows
-        self.count = len(rows)
+        self._load_rows(d["wall_rows"])
 
 
 def windowed_series(x: np.ndarray, dt: np.ndarray, t_end: np.ndarray) -> dict:

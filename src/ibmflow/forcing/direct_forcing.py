@@ -83,53 +83,6 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                             LOC[l, c, a, m] = idx[m] - base
 
 
-@nb.njit(**_JIT)
-def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, IDX, W,
-                  nx, h3, force, torque):
-    """One forcing pass over the markers of ``members``; writes the impulse per unit density."""
-    for m in prange(members.shape[0]):
-        p = members[m]
-        fs = np.zeros(3)
-        ts = np.zeros(3)
-        for l in range(mk_start[p], mk_start[p + 1]):
-            r = mk_r[l]
-            rx, ry, rz = r * mk_dir[l, 0], r * mk_dir[l, 1], r * mk_dir[l, 2]
-            scale = mk_dv[l] / h3
-            for c in range(3):
-                f = u if c == 0 else (v if c == 1 else w)
-                ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
-                ix, iy, iz = IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2]
-                wx, wy, wz = W[l, c, 0], W[l, c, 1], W[l, c, 2]
-                U = 0.0
-                for a in range(nx):
-                    if ix[a] < 0:
-                        continue
-                    for b in range(nx):
-                        if iy[b] < 0:
-                            continue
-                        wab = wx[a] * wy[b]
-                        for e in range(nx):
-                            if iz[e] >= 0:
-                                U += wab * wz[e] * f[ix[a], iy[b], iz[e]]
-                dF = ud - U  # dt * F_l (seed eq. 44)
-                for a in range(nx):
-                    if ix[a] < 0:
-                        continue
-                    for b in range(nx):
-                        if iy[b] < 0:
-                            continue
-                        wab = wx[a] * wy[b] * dF * scale
-                        for e in range(nx):
-                            if iz[e] >= 0:
-                                f[ix[a], iy[b], iz[e]] += wab * wz[e]
-                val = dF * mk_dv[l]
-                fs[c] += val
-                add_moment(ts, c, rx, ry, rz, val)
-        for d in range(3):
-            force[p, d] = fs[d]
-            torque[p, d] = ts[d]
-
-
 @nb.njit(cache=True, nogil=True, inline="always")
 def _interp(f, ix, iy, iz, wx, wy, wz, nx):
     U = 0.0
@@ -158,6 +111,33 @@ def _spread(f, ix, iy, iz, wx, wy, wz, nx, val):
             for e in range(nx):
                 if iz[e] >= 0:
                     f[ix[a], iy[b], iz[e]] += wab * wz[e]
+
+
+@nb.njit(**_JIT)
+def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, IDX, W,
+                  nx, h3, force, torque):
+    """One forcing pass over the markers of ``members``; writes the impulse per unit density."""
+    for m in prange(members.shape[0]):
+        p = members[m]
+        fs = np.zeros(3)
+        ts = np.zeros(3)
+        for l in range(mk_start[p], mk_start[p + 1]):
+            r = mk_r[l]
+            rx, ry, rz = r * mk_dir[l, 0], r * mk_dir[l, 1], r * mk_dir[l, 2]
+            scale = mk_dv[l] / h3
+            for c in range(3):
+                f = u if c == 0 else (v if c == 1 else w)
+                ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
+                ix, iy, iz = IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2]
+                wx, wy, wz = W[l, c, 0], W[l, c, 1], W[l, c, 2]
+                dF = ud - _interp(f, ix, iy, iz, wx, wy, wz, nx)  # dt * F_l (seed eq. 44)
+                _spread(f, ix, iy, iz, wx, wy, wz, nx, dF * scale)
+                val = dF * mk_dv[l]
+                fs[c] += val
+                add_moment(ts, c, rx, ry, rz, val)
+        for d in range(3):
+            force[p, d] = fs[d]
+            torque[p, d] = ts[d]
 
 
 @nb.njit(**_JIT)
