@@ -150,3 +150,25 @@ def test_a_sphere_through_a_wall_stops_the_run_naming_it(example):
     with pytest.raises(InstabilityError, match=r"particle 0 has gone through the low z wall.*"
                                                r"no contact model"):
         Simulation(scene, 1).run()
+
+
+def test_spheres_through_each_other_stop_the_run_naming_them(example):
+    """A heavy sphere settling onto a fixed one with no contact model: once they overlap by more
+    than half a radius the run stops, naming both particles, the overlap and the missing contact
+    model (nothing in the scene repels them; an IB lubrication layer is unresolved at 2 cells
+    per diameter)."""
+    import pytest
+
+    from ibmflow.config.loader import load_scene
+    from ibmflow.simulation import InstabilityError, Simulation
+
+    scene = load_scene(example("settling_sphere.yaml"), [
+        "domain.cells=[8,8,24]", "forcing.kind=volume_fraction", "time.end=30", "reference=null",
+        "particles.groups.0.items=[{position: [2.0, 2.0, 1.5], radius: 0.5, density: 1.5, "
+        "constraint: fixed}, {position: [2.0, 2.0, 4.0], radius: 0.5, density: 1.5}]"])
+    sim = Simulation(scene, 1)
+    with pytest.raises(InstabilityError, match=r"particles 0 and 1 have gone through each other "
+                                               r"\(overlap .*no contact model"):
+        sim.run()
+    gap = abs(sim.particles.position[1, 2] - sim.particles.position[0, 2])
+    assert gap < 1.0 - 0.25  # the state it stopped on: more than half a radius of overlap

@@ -391,6 +391,7 @@ class Simulation:
                     self._fail(f"particle {name}", f"non-finite particle {name}",
                                where=f"particle {bad[0][0]} ({len(bad)} values)")
             self._guard_walls()
+            self._guard_pairs()
         if self.fluid is None:
             if self.guard.keep_last_good:
                 self._keep_last_good()
@@ -436,11 +437,43 @@ class Simulation:
                         "add one under interactions" if not self.scene.interactions else
                         "; the contact model is too soft for this impact")
                 self._fail("particle position",
-                           f"particle {i} has gone through the {side} {'xyz'[a]} wall (its "
-                           f"centre is {abs(x[i] - (0 if side == 'low' else g.lengths[a])):.4g} m "
+                           f"particle {i} has gone through the {side} {'xyz'[a]} wall (overlap "
+                           f"{depth[i]:.4g} m; its centre is {abs(x[i] - (0 if side == 'low' else g.lengths[a])):.4g} m "
                            f"from it, {'outside' if depth[i] > r[i] else 'inside'} the box, "
                            f"radius {r[i]:.4g} m){hint}",
                            where=f"x = ({', '.join(f'{c:.4g}' for c in st.position[i])}) m")
+
+    def _guard_pairs(self) -> None:
+        """Two spheres overlapping by more than half the smaller radius have gone through each
+        other: nothing repels them (no contact model) or the contact model is far too soft."""
+        st, g = self.particles, self.grid
+        if len(st) < 2:
+            return
+        from ibmflow.particles.neighbours import candidate_pairs
+
+        pairs = candidate_pairs(st.position, st.radius, np.asarray(g.lengths, dtype=np.float64),
+                                np.asarray(g.periodic, dtype=np.bool_), 0.0)
+        if not len(pairs):
+            return
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = st.position[i] - st.position[j]
+        for a in range(3):
+            if g.periodic[a]:
+                d[:, a] -= g.lengths[a] * np.floor(d[:, a] / g.lengths[a] + 0.5)
+        rmin = np.minimum(st.radius[i], st.radius[j])
+        overlap = st.radius[i] + st.radius[j] - np.sqrt(np.einsum("ij,ij->i", d, d))
+        q = int(np.argmax(overlap / rmin))
+        if overlap[q] > 0.5 * rmin[q]:
+            a, b = int(i[q]), int(j[q])
+            hint = ("; the scene has no contact model, so nothing keeps spheres apart: add one "
+                    "under interactions" if not self.scene.interactions else
+                    "; the contact model is too soft for this impact")
+            self._fail("particle position",
+                       f"particles {a} and {b} have gone through each other (overlap "
+                       f"{overlap[q]:.4g} m, radii {st.radius[a]:.4g} and {st.radius[b]:.4g} m)"
+                       f"{hint}",
+                       where=f"x = ({', '.join(f'{c:.4g}' for c in st.position[a])}) m and "
+                             f"({', '.join(f'{c:.4g}' for c in st.position[b])}) m")
 
     def _at(self, idx, comp: int | None = None) -> str:
         """Interior index ``idx`` of velocity component ``comp`` (None: a cell centre) and where
