@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
 
-from ibmflow.compare import CompareError, observed_order, parse_vary, split_values
+from ibmflow.compare import (CompareError, Run, lookup, no_plot_reason, observed_order, parse_metrics,
+                             parse_vary, plot, split_values)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -66,4 +69,112 @@ def test_compare_bad_key_is_a_validation_error(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "fluid.viscosity" in proc.stderr
+    assert not (tmp_path / "c" / "runs").exists()  # nothing ran
+
+
+def test_metric_keys_and_lookup():
+    axes = parse_vary(["time.viscous=explicit,crank_nicolson"])
+    assert parse_metrics([" diagnostics.kinetic_energy ", "last_dt"], axes) == [
+        "diagnostics.kinetic_energy", "last_dt"]
+    for bad, match in (("", "--metric expects"), ("a..b", "--metric expects"),
+                       ("steps", "already a column"), ("time.viscous", "already a column")):
+        with pytest.raises(CompareError, match=match):
+            parse_metrics([bad], axes)
+    with pytest.raises(CompareError, match="--metric last_dt is given twice"):
+        parse_metrics(["last_dt", "last_dt"], axes)
+    summary = {"steps": 3, "diagnostics": {"particles": {"mean_velocity": [0.0, 0.5, -1.0]}}}
+    assert lookup(summary, "diagnostics.particles.mean_velocity.2")[0] == -1.0
+    assert "keys there: particles" in lookup(summary, "diagnostics.reference.error")[1]
+    assert "top-level keys: steps, diagnostics" in lookup(summary, "nope")[1]
+    assert "list of 3" in lookup(summary, "diagnostics.particles.mean_velocity.3")[1]
+
+
+def _done(error=None, kind=None):
+    ref = {} if kind is None else {"kind": kind, **({} if error is None else {"error": error})}
+    return Run(0, {}, Path("."), status="ok",
+               summary={"wall_time_s": 1.0, "diagnostics": {"reference": ref} if ref else {}})
+
+
+def test_no_plot_without_an_error_and_no_legend_warning(tmp_path):
+    pytest.importorskip("matplotlib")
+    cases = [([_done()], "declares no reference"),
+             ([_done(kind="settling_sphere")], "reference settling_sphere reports no positive error"),
+             ([Run(0, {}, Path("."), status="failed")], "no run finished")]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an empty legend warns; nothing may warn here
+        for runs, why in cases:
+            lines = [("runs", runs, math.nan)]
+            assert why in no_plot_reason(runs, lines)
+            assert plot(tmp_path, lines, "t") is None and not (tmp_path / "compare.png").exists()
+        runs = [_done(error=0.1, kind="taylor_green")]
+        lines = [("runs", runs, math.nan)]
+        assert no_plot_reason(runs, lines) is None
+        assert plot(tmp_path, lines, "t") == tmp_path / "compare.png"
+
+
+def test_compare_without_reference_tabulates_metrics(tmp_path):
+    # Taylor-Green without its reference: 2 runs of 3 steps on 16 x 16 x 2
+    out = tmp_path / "cmp"
+    metrics = ["diagnostics.kinetic_energy", "last_dt", "ncells", "diagnostics.nope"]
+    cmd = [sys.executable, "-m", "ibmflow", "compare", str(EXAMPLES / "taylor_green.yaml"),
+           "--vary", "time.viscous=explicit,crank_nicolson", "--set", "reference=null",
+           "--set", "domain.cells=[16,16,2]", "--set", "time.steps=3", "--out", str(out),
+           "--threads", "1"] + [a for m in metrics for a in ("--metric", m)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stderr == ""  # no matplotlib warning, nothing else either
+    assert "no plot: the scene declares no reference, so there is no error to plot" in proc.stdout
+    assert not (out / "compare.png").exists()
+    assert ("metric diagnostics.nope is in no run's summary.json (diagnostics has no 'nope'; "
+            "keys there: max_divergence, kinetic_energy") in proc.stdout
+    rows = list(csv.DictReader(open(out / "compare.csv")))
+    data = json.loads((out / "compare.json").read_text())
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    assert data["metrics"] == metrics
+    for row, run in zip(rows, data["runs"]):
+        summary = json.loads((Path(run["folder"]) / "summary.json").read_text())
+        ke, dt = summary["diagnostics"]["kinetic_energy"], summary["last_dt"]
+        assert float(row["diagnostics.kinetic_energy"]) == ke and float(row["last_dt"]) == dt
+        assert row["ncells"] == "512" and run["ncells"] == 512
+        assert row["diagnostics.nope"] == ""
+        assert run["diagnostics.kinetic_energy"] == ke and run["last_dt"] == dt
+        assert run["diagnostics.nope"] is None
+    assert rows[0]["diagnostics.kinetic_energy"] != rows[1]["diagnostics.kinetic_energy"]
+
+
+def test_compare_varies_the_kind_of_a_short_form_section(tmp_path):
+    # ``forcing: direct_forcing`` (the short form) with --vary forcing.kind: 8^3 cells, 2 steps
+    scene = tmp_path / "sphere.yaml"
+    scene.write_text("""name: sphere
+domain: {lengths: [1.0, 1.0, 1.0], cells: [8, 8, 8]}
+fluid: {density: 1.0, viscosity: 1.0}
+driving: {kind: bulk_velocity, axis: x, value: 0.01}
+particles:
+  groups:
+    - {kind: lattice, n: [1, 1, 1], radius: 0.25, density: 2.0, constraint: fixed}
+forcing: direct_forcing
+time: {steps: 2, dt: auto, cfl: 0.9, viscous: explicit}
+""")
+    out = tmp_path / "cmp"
+    key = "diagnostics.particles.last_step.hydro_force.0.0"
+    cmd = [sys.executable, "-m", "ibmflow", "compare", str(scene), "--vary",
+           "forcing.kind=volume_fraction,ghost_cell", "--metric", key, "--out", str(out),
+           "--threads", "1"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads((out / "compare.json").read_text())
+    for run in data["runs"]:
+        ran = json.loads((Path(run["folder"]) / "scene.json").read_text())
+        assert ran["forcing"]["kind"] == run["forcing.kind"]
+        assert run[key] > 0  # the drag along the driving
+    assert {r["forcing.kind"] for r in data["runs"]} == {"volume_fraction", "ghost_cell"}
+
+
+def test_compare_bad_metric_is_an_input_error(tmp_path):
+    cmd = [sys.executable, "-m", "ibmflow", "compare", str(EXAMPLES / "taylor_green.yaml"),
+           "--vary", "time.viscous=explicit", "--metric", "diagnostics..error",
+           "--out", str(tmp_path / "c")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "--metric expects a dotted path" in proc.stderr
     assert not (tmp_path / "c" / "runs").exists()  # nothing ran

@@ -146,12 +146,15 @@ def cmd_plot(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    """Exit 0 when every run finished (with or without a reference), 1 when any did not, 2 for
+    bad input (nothing runs)."""
     from ibmflow.compare import CompareError, compare
     from ibmflow.config.loader import ConfigError
 
     try:
         runs, _ = compare(args.file, args.vary or [], args.out, sets=args.set or [], jobs=args.jobs,
-                          threads=args.threads, order_key=args.order_key, timeout=args.timeout)
+                          threads=args.threads, order_key=args.order_key, timeout=args.timeout,
+                          metrics=args.metric or [])
     except CompareError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -194,7 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_run)
 
     sp = sub.add_parser("compare", help="run every combination of --vary values; table and plot "
-                                         "of error against run time")
+                                         "of error against run time",
+                        epilog="exit status: 0 when every run finished (with or without a reference "
+                               "to plot), 1 when any run failed, went unstable or timed out, 2 for "
+                               "bad input (nothing runs)")
     scene_args(sp)
     sp.add_argument("--vary", action="append", metavar="KEY=V1,V2,...", required=True,
                     help="a config key and its values (repeatable; runs are the product)")
@@ -203,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--threads", type=int, help="threads per run (default: cores / jobs)")
     sp.add_argument("--order-key", help="the --vary key that is the resolution (default: the last numeric one)")
     sp.add_argument("--timeout", type=float, help="seconds allowed per run")
+    sp.add_argument("--metric", action="append", metavar="KEY",
+                    help="a summary.json quantity to tabulate, as a dotted path, e.g. "
+                         "diagnostics.kinetic_energy or diagnostics.particles.mean_velocity.2 "
+                         "(repeatable; a column each in compare.csv and compare.json)")
     sp.set_defaults(func=cmd_compare)
 
     sp = sub.add_parser("plot", help="draw the time series and declared figures of a finished run")

@@ -4,7 +4,9 @@ Each run is a separate ``ibmflow run`` process with its share of the cores (NUMB
 the FFT workers set to it), so runs do not disturb each other's timing beyond sharing the memory
 bus. The table holds each run's error against the reference the scene declares
 (``summary.diagnostics.reference.error``) and its run time; the observed order of each line is the
-least-squares slope of log(error) against log(resolution).
+least-squares slope of log(error) against log(resolution). ``--metric`` adds summary quantities
+(dotted paths into each run's summary.json) as columns. Without an error to plot (no reference,
+or a reference that reports none) the table is written and the plot is not, and stdout says why.
 """
 
 from __future__ import annotations
@@ -50,6 +52,57 @@ def split_values(raw: str) -> list[str]:
     return out
 
 
+FIXED_COLUMNS = ("status", "error", "run_time_s", "wall_time_s", "steps", "cells", "threads",
+                 "ns_per_cell_step", "resolution", "message")
+_MISSING = object()
+
+
+def parse_metrics(items: list[str], axes) -> list[str]:
+    """The ``--metric`` keys: dotted paths into summary.json, each a new column."""
+    keys: list[str] = []
+    taken = {k for k, _ in axes} | set(FIXED_COLUMNS)
+    for item in items:
+        key = item.strip()
+        if not key or any(part.strip() == "" for part in key.split(".")):
+            raise CompareError(f"--metric expects a dotted path into summary.json such as "
+                               f"diagnostics.kinetic_energy; got {item!r}")
+        if key in keys:
+            raise CompareError(f"--metric {key} is given twice")
+        if key in taken:
+            raise CompareError(f"--metric {key} is already a column of compare.csv")
+        keys.append(key)
+    return keys
+
+
+def lookup(summary: dict, key: str):
+    """The value at dotted ``key`` (list items by index), or ``_MISSING`` and where the path stops."""
+    node, parts = summary, key.split(".")
+    for i, part in enumerate(parts):
+        here = ".".join(parts[:i])
+        if isinstance(node, dict):
+            if part not in node:
+                where = (f"{here} has no {part!r}; keys there" if here
+                         else f"no top-level {part!r}; top-level keys")
+                return _MISSING, f"{where}: {', '.join(node) or '(none)'}"
+            node = node[part]
+        elif isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                return _MISSING, f"{here} is a list of {len(node)}; {part!r} is not an index of it"
+            node = node[int(part)]
+        else:
+            return _MISSING, f"{here} is a value, not a section"
+    return node, ""
+
+
+def _cell(value) -> str:
+    """A metric value as a CSV cell: numbers and text as they are, lists and sections as JSON."""
+    if value is _MISSING or value is None:
+        return ""
+    if isinstance(value, (list, dict)):
+        return json.dumps(value, separators=(",", ":"))
+    return str(value)
+
+
 def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
     axes = []
     for item in items:
@@ -76,6 +129,9 @@ class Run:
     rc: int | None = None
     summary: dict = field(default_factory=dict)
     message: str = ""
+
+    def metric(self, key: str):
+        return lookup(self.summary, key)[0] if self.summary else _MISSING
 
     @property
     def reference(self) -> dict:
@@ -186,10 +242,9 @@ def _pick_resolution_key(axes, explicit: str | None) -> str | None:
     return None
 
 
-def write_table(out: Path, runs: list[Run], axes, lines, res_key) -> None:
+def write_table(out: Path, runs: list[Run], axes, lines, res_key, metrics: list[str] = ()) -> None:
     keys = [k for k, _ in axes]
-    cols = keys + ["status", "error", "run_time_s", "wall_time_s", "steps", "cells", "threads",
-                   "ns_per_cell_step", "resolution", "message"]
+    cols = keys + list(FIXED_COLUMNS) + list(metrics)
     rows = []
     for r in runs:
         s = r.summary
@@ -199,21 +254,49 @@ def write_table(out: Path, runs: list[Run], axes, lines, res_key) -> None:
                      "ns_per_cell_step": s.get("ns_per_cell_step", math.nan),
                      "resolution": _resolution(r, res_key) if res_key else math.nan,
                      "message": r.message})
+    values = [{m: r.metric(m) for m in metrics} for r in runs]
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols)
     w.writeheader()
-    w.writerows(rows)
+    w.writerows([{**row, **{m: _cell(v) for m, v in vals.items()}} for row, vals in zip(rows, values)])
     with atomic_path(out / "compare.csv") as tmp:
         tmp.write_text(buf.getvalue())
     write_json(out / "compare.json", {
         "vary": {k: v for k, v in axes},
         "resolution_key": res_key,
-        "runs": [{**row, "reference": r.reference, "folder": str(r.folder)} for row, r in zip(rows, runs)],
+        "metrics": list(metrics),
+        "runs": [{**row, **{m: None if v is _MISSING else v for m, v in vals.items()},
+                  "reference": r.reference, "folder": str(r.folder)}
+                 for row, vals, r in zip(rows, values, runs)],
         "lines": [{"label": label, "observed_order": order} for label, _, order in lines],
     })
 
 
+def _points(rs: list[Run]) -> list[tuple[float, float]]:
+    """(run time, error) of the finished runs of a line that a log-log plot can show."""
+    return [(r.run_time, r.error) for r in rs if r.status == "ok" and r.error > 0
+            and math.isfinite(r.error) and r.run_time > 0 and math.isfinite(r.run_time)]
+
+
+def no_plot_reason(runs: list[Run], lines) -> str | None:
+    """Why there is nothing to plot, or None when some line has points."""
+    if any(_points(rs) for _, rs, _ in lines):
+        return None
+    done = [r for r in runs if r.status == "ok"]
+    if not done:
+        return "no run finished, so there is no error to plot"
+    kinds = sorted({str(r.reference.get("kind")) for r in done if r.reference})
+    if not kinds:
+        return "the scene declares no reference, so there is no error to plot"
+    return (f"the reference {', '.join(kinds)} reports no positive error "
+            f"(summary.diagnostics.reference.error), so there is nothing to plot")
+
+
 def plot(out: Path, lines, title: str) -> Path | None:
+    series = [(label, _points(rs), order) for label, rs, order in lines]
+    series = [s for s in series if s[1]]
+    if not series:
+        return None
     try:
         import matplotlib
 
@@ -222,17 +305,15 @@ def plot(out: Path, lines, title: str) -> Path | None:
     except ImportError:
         return None
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    for label, rs, order in lines:
-        pts = [(r.run_time, r.error) for r in rs if r.status == "ok" and r.error > 0]
-        if not pts:
-            continue
+    for label, pts, order in series:
         lab = label + (f" (order {order:.2f})" if math.isfinite(order) else "")
         ax.loglog([p[0] for p in pts], [p[1] for p in pts], "o-", label=lab)
     ax.set_xlabel("run time [s] (stepping, first step excluded)")
     ax.set_ylabel("relative error against the reference")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(fontsize=8)
     with atomic_path(out / "compare.png") as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -241,10 +322,11 @@ def plot(out: Path, lines, title: str) -> Path | None:
 
 def compare(scene: str, vary: list[str], out: str | Path, sets: list[str] = (), jobs: int = 1,
             threads: int | None = None, order_key: str | None = None, timeout: float | None = None,
-            echo=print) -> tuple[list[Run], list]:
+            metrics: list[str] = (), echo=print) -> tuple[list[Run], list]:
     from ibmflow.config.loader import load_scene
 
     axes = parse_vary(vary)
+    metrics = parse_metrics(list(metrics), axes)
     if jobs < 1:
         raise CompareError(f"--jobs must be at least 1 (got {jobs})")
     res_key = _pick_resolution_key(axes, order_key)
@@ -264,15 +346,32 @@ def compare(scene: str, vary: list[str], out: str | Path, sets: list[str] = (), 
             r = f.result()
             desc = ", ".join(f"{k}={v}" for k, v in r.values.items())
             if r.status == "ok":
-                echo(f"  [{r.index + 1}/{len(runs)}] {desc}: error {r.error:.4g}, "
-                     f"run time {r.run_time:.3g} s")
+                parts = ([f"error {r.error:.4g}"] if math.isfinite(r.error) else [])
+                parts.append(f"run time {r.run_time:.3g} s")
+                for m in metrics:
+                    v = r.metric(m)
+                    parts.append(f"{m} " + ("(missing)" if v is _MISSING else
+                                            f"{v:.6g}" if isinstance(v, float) else _cell(v)))
+                echo(f"  [{r.index + 1}/{len(runs)}] {desc}: {', '.join(parts)}")
             else:
                 echo(f"  [{r.index + 1}/{len(runs)}] {desc}: {r.status}: {r.message}")
     lines = group_lines(runs, axes, res_key)
-    write_table(out, runs, axes, lines, res_key)
-    png = plot(out, lines, Path(scene).stem)
+    write_table(out, runs, axes, lines, res_key, metrics)
+    reason = no_plot_reason(runs, lines)
+    png = plot(out, lines, Path(scene).stem) if reason is None else None
+    if png is None:
+        (out / "compare.png").unlink(missing_ok=True)  # not left over from an earlier compare
     echo(f"compare: done in {time.perf_counter() - t0:.1f} s; table {out / 'compare.csv'}"
-         + (f", plot {png}" if png else " (no plot: matplotlib is the viz extra)"))
+         + (f", plot {png}" if png else ""))
+    if reason is not None:
+        echo(f"compare: no plot: {reason}" + ("" if metrics else
+                                              "; --metric KEY tabulates summary quantities"))
+    elif png is None:
+        echo("compare: no plot: matplotlib is the viz extra (pip install 'ibmflow[viz]')")
+    done = [r for r in runs if r.summary]
+    for m in metrics:
+        if done and all(r.metric(m) is _MISSING for r in done):
+            echo(f"compare: metric {m} is in no run's summary.json ({lookup(done[0].summary, m)[1]})")
     for label, _, order in lines:
         if math.isfinite(order):
             echo(f"  {label}: observed order {order:.2f}")
