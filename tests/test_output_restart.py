@@ -1,6 +1,7 @@
 """Checkpoints: a run killed mid-way (SIGKILL) and restarted with ``--restart`` ends bitwise
 identical to an uninterrupted run; checkpoints are written atomically."""
 
+import json
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ from output_scenes import dry_scene
 
 from ibmflow.cli import main
 from ibmflow.output import checkpoint as ck
+from ibmflow.output.particle_series import read_particle_series
 
 CLI = [sys.executable, "-c", "import sys; from ibmflow.cli import main; sys.exit(main())"]
 
@@ -45,11 +47,13 @@ def assert_bitwise(a_path, b_path):
     return a
 
 
-def run_killed_and_restarted(tmp_path, scene_args, steps, every, kill_at):
+def run_killed_and_restarted(tmp_path, scene_args, steps, every, kill_at, particles=False):
     ref, cut = tmp_path / "uninterrupted", tmp_path / "interrupted"
     common = [*scene_args, "--threads", "1", "--quiet", "--set", f"time.steps={steps}",
               "--set", f"output.checkpoint={{every: {every}}}",
               "--set", f"output.diagnostics={{every: {every // 2}}}"]
+    if particles:  # blocks of 3 records: a block is pending at most checkpoints
+        common += ["--set", f"output.particle_series={{every: {every // 5}, block: 3}}"]
     assert main(["run", *common, "--out", str(ref)]) == 0
     killed_mid_way(["run", *common, "--out", str(cut)], cut / "checkpoints", kill_at)
     left = ck.list_checkpoints(cut / "checkpoints")
@@ -64,6 +68,12 @@ def run_killed_and_restarted(tmp_path, scene_args, steps, every, kill_at):
     assert int(state["step"]) == steps
     # the time series continues where the checkpoint left it: no gap, no repeated rows
     assert (ref / "timeseries.csv").read_text() == (cut / "timeseries.csv").read_text()
+    if particles:  # the particle series too: the same records, bit for bit
+        a, b = (read_particle_series(f / "particles.h5") for f in (ref, cut))
+        assert sorted(a) == sorted(b)
+        for key in a:
+            assert np.array_equal(a[key], b[key]), key
+        assert list(a["step"]) == list(range(0, steps + 1, every // 5))
     return state
 
 
@@ -77,9 +87,21 @@ def test_fluid_restart_is_bitwise(tmp_path, example):
 
 def test_dry_dem_restart_is_bitwise(tmp_path):
     state = run_killed_and_restarted(tmp_path, [dry_scene(tmp_path)], steps=1200, every=100,
-                                     kill_at=200)
+                                     kill_at=200, particles=True)
     assert len(state["dem/pairs"]) > 0 and np.any(state["dem/hist"] != 0)  # contact history
     assert np.any(state["dem/wall_hist"] != 0)
+
+
+def test_coupled_restart_is_bitwise(tmp_path, example):
+    """A sphere sinking slowly in a closed box (volume fraction, 2 cells per diameter): state,
+    time series and particle series of a killed and restarted run match the uninterrupted run."""
+    scene = [example("settling_sphere.yaml"), "--set", "domain.cells=[8,8,24]",
+             "--set", "forcing.kind=volume_fraction", "--set", "time.end=null",
+             "--set", "particles.groups.0.items.0.density=1.02", "--set", "reference=null",
+             "--set", "averaging.start=0"]
+    state = run_killed_and_restarted(tmp_path, scene, steps=150, every=10, kill_at=20,
+                                     particles=True)
+    assert {"particles/position", "forcing/hydro_force"} <= set(state)
 
 
 def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
@@ -113,3 +135,49 @@ def test_restart_from_a_mismatched_checkpoint_is_refused(tmp_path, example, caps
     assert main(["run", dry_scene(tmp_path), "--quiet", "--out", str(tmp_path / "c"),
                  "--restart", str(out / "checkpoints")]) == 2
     assert "disagree" in capsys.readouterr().err
+
+
+def _interrupt_args(example):
+    return [example("square_duct.yaml"), "--threads", "1", "--quiet",
+            "--set", "domain.cells=[4,16,16]", "--set", "time.steady_tolerance=null",
+            "--set", "time.steps=5000", "--set", "output.checkpoint={every: 2500}",
+            "--set", "output.diagnostics={every: 7}"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    from conftest import EXAMPLES
+
+    ref = tmp_path_factory.mktemp("uninterrupted")
+    assert main(["run", *_interrupt_args(lambda n: os.path.join(EXAMPLES, n)), "--out",
+                 str(ref)]) == 0
+    return ref
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_saves_a_checkpoint_and_restarts_bitwise(tmp_path, example, sig,
+                                                              uninterrupted):
+    """Ctrl-C (SIGINT) or SIGTERM mid-run: the run ends after the step in progress, writes a
+    checkpoint and the summary so far, prints the --restart command and exits 130; the restart
+    ends bitwise as the uninterrupted run, time series included."""
+    cut = tmp_path / "interrupted"
+    common = _interrupt_args(example)
+    proc = subprocess.Popen(CLI + ["run", *common, "--out", str(cut)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    start = time.monotonic()
+    while not (cut / "timeseries.csv").exists() and time.monotonic() - start < 60:
+        time.sleep(0.01)
+    time.sleep(0.3)
+    proc.send_signal(sig)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err
+    summary = json.loads((cut / "summary.json").read_text())
+    assert summary["stop_reason"] == f"interrupted ({sig.name})" and summary["steps"] < 5000
+    ckpt = summary["checkpoint"]
+    assert ckpt.endswith(ck.checkpoint_name(summary["steps"])) and f"--restart {ckpt}" in err
+    done = subprocess.run(CLI + ["run", *common, "--out", str(cut), "--restart", ckpt],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    final = ck.checkpoint_name(5000)
+    assert_bitwise(uninterrupted / "checkpoints" / final, cut / "checkpoints" / final)
+    assert (uninterrupted / "timeseries.csv").read_text() == (cut / "timeseries.csv").read_text()

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
 EXIT_INVALID = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
 def _load(args):
@@ -120,6 +122,13 @@ def cmd_run(args) -> int:
         print(f"error: cannot restart from {args.restart}: {exc}", file=sys.stderr)
         return EXIT_INVALID
     write_json(out / "summary.json", summary)
+    if summary.get("interrupted"):
+        again = ["ibmflow", "run", args.file, "--out", str(out), "--restart", summary["checkpoint"],
+                 *[a for kv in (args.set or []) for a in ("--set", kv)]]
+        print(f"interrupted ({summary['interrupted']}) at step {summary['steps']} (t = "
+              f"{summary['time']:.6g} s): state saved to {summary['checkpoint']}, summary so far "
+              f"to {out / 'summary.json'}; continue with:\n  {shlex.join(again)}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if not args.quiet:
         _print_summary(summary, out)
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import sys
 import time as _time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -94,6 +95,7 @@ class Simulation:
         self.dt = 0.0
         self.callbacks: list[Callback] = []
         self.stop_reason = ""
+        self.interrupted: str | None = None  # a signal's name: the run stops after this step
         self.watch = Stopwatch()
         self._steady_prev: np.ndarray | None = None
         self.steady_rate = math.inf
@@ -223,6 +225,9 @@ class Simulation:
         self.callbacks.append(Callback(func, every, name or getattr(func, "__name__", "")))
 
     def finished(self) -> bool:
+        if self.interrupted is not None:
+            self.stop_reason = f"interrupted ({self.interrupted})"
+            return True
         t = self.scene.time
         if t.steps is not None and self.step_count >= t.steps:
             self.stop_reason = "steps"
@@ -614,12 +619,43 @@ def run_scene(scene: BaseScene, threads: int | None = None, progress_every: int 
         sim.add_callback(progress_printer(stream), every, "progress")
     outputs = install_outputs(sim, scene.output, out_dir, rerun=rerun, restart=restart)
     ok = False
-    try:
-        summary = sim.run()
-        ok = True
-    finally:
-        outputs.close(sim, ok)
+    with _stop_on_signals(sim):
+        try:
+            summary = sim.run()
+            ok = sim.interrupted is None
+        finally:
+            outputs.close(sim, ok)  # interrupted: the writers write out what they hold
+    if sim.interrupted is not None:
+        from ibmflow.output.wiring import save_interrupt_checkpoint
+
+        summary["interrupted"] = sim.interrupted
+        summary["checkpoint"] = str(save_interrupt_checkpoint(sim, out_dir))
     if every and (stream or sys.stderr).isatty():
         (stream or sys.stderr).write("\n")
     return sim, summary
+
+
+@contextmanager
+def _stop_on_signals(sim: Simulation):
+    """SIGINT and SIGTERM end the run after the step in progress (its state is whole); a second
+    SIGINT stops it at once."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        name = signal.Signals(signum).name
+        if sim.interrupted is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        sim.interrupted = name
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 

@@ -57,11 +57,60 @@ class Progress(Model):
     every: Annotated[int, Field(ge=0)] = Field(0, description="progress line every N steps (0: off)")
 
 
-class Diagnostics(Scheduled):
+class Blocked(Scheduled):
+    """A record series written in blocks (``ibmflow.output.blocks``)."""
+
+    block: Annotated[int, Field(ge=1)] = Field(
+        100, description="records kept in memory before they are written out together")
+    flush_seconds: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        5.0, description="write out the kept records at the first record this many wall-clock "
+                         "seconds after the last write (0: every record), so a reader sees a "
+                         "slow run's records; checkpoints and the end of a run write them too")
+
+
+class Diagnostics(Blocked):
     """Scalar time series written to ``timeseries.csv`` in the run folder (``ibmflow plot`` draws it)."""
 
     every: Steps | None = Field(None, description="run every N steps (default 10)")
     quantities: list[Scalar] = Field(list(DEFAULT_SCALARS), min_length=1)
+
+    @classmethod
+    def _default_every(cls) -> int:
+        return 10
+
+
+ParticleQuantity = Literal["position", "velocity", "angular_velocity", "hydro_force",
+                           "hydro_torque", "contact_force", "contact_torque"]
+
+
+class ParticleSeries(Blocked):
+    """Particle trajectories in one HDF5 file of extendable datasets (``ibmflow.output.particle_series``):
+    a time axis, a particle-id axis and one (time, particle, 3) dataset per quantity, in SI units,
+    readable while the run goes on (HDF5 single-writer/multiple-reader), with an XDMF sidecar."""
+
+    every: Steps | None = Field(None, description="run every N steps (default 10)")
+    file: str = Field("particles.h5", description="file inside the run folder (.h5)")
+    quantities: list[ParticleQuantity] | None = Field(
+        None, min_length=1,
+        description="what to record; default: position, velocity and angular_velocity, with "
+                    "hydro_force and hydro_torque when the scene has a fluid and contact_force and "
+                    "contact_torque when it has interactions")
+    select: Literal["all"] | list[Annotated[int, Field(ge=0)]] = Field(
+        "all", description="the particles to record: all, or a list of particle indices (the "
+                           "order of particles.groups, items in order)")
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        if isinstance(self.select, list):
+            if not self.select:
+                raise ValueError("select: give at least one particle index, or all")
+            if len(set(self.select)) != len(self.select):
+                raise ValueError("select: a particle index is given twice")
+        if self.quantities is not None and len(set(self.quantities)) != len(self.quantities):
+            raise ValueError("quantities: a quantity is given twice")
+        if not self.file.endswith(".h5") or "/" in self.file or "\\" in self.file:
+            raise ValueError(f"file: a file name ending in .h5 in the run folder, got {self.file!r}")
+        return self
 
     @classmethod
     def _default_every(cls) -> int:
@@ -153,6 +202,7 @@ class Plot(Model):
 class Output(Model):
     progress: Progress = Progress()
     diagnostics: Diagnostics | None = None
+    particle_series: ParticleSeries | None = None
     rerun: Rerun | None = None
     hdf5: Hdf5 | None = None
     checkpoint: Checkpoint | None = None

@@ -96,8 +96,10 @@ class CheckpointWriter:
     Checkpoints past the run's starting step (left by an earlier or interrupted run) and
     half-written temporary files are removed first, so they are never mistaken for the newest."""
 
-    def __init__(self, folder: Path, keep: int, meta: dict[str, Any], start_step: int = 0):
+    def __init__(self, folder: Path, keep: int, meta: dict[str, Any], start_step: int = 0,
+                 before=None):
         self.folder = Path(folder)
+        self.before = before  # called first: the block writers write out what they hold
         self.keep = keep
         self.meta = meta
         self.last_step = -1
@@ -111,6 +113,8 @@ class CheckpointWriter:
     def __call__(self, sim) -> None:
         if sim.step_count == self.last_step:
             return
+        if self.before is not None:
+            self.before()
         write_checkpoint(self.folder / checkpoint_name(sim.step_count), sim.state_dict(), self.meta)
         self.last_step = sim.step_count
         for _, old in list_checkpoints(self.folder)[:-self.keep]:

@@ -1,8 +1,10 @@
 """``ibmflow plot DIR``: figures of a finished run (matplotlib, extra ``viz``).
 
 Draws ``timeseries.png`` from ``timeseries.csv`` (one panel per quantity, logarithmic where the
-values span decades) and ``profiles/<name>.png`` from each ``profiles/<name>.csv`` (numerical
-points against the exact line). Returns the files written (atomically).
+values span decades), ``particles.png`` from a particle series ``*.h5`` in the run folder
+(trajectories in the plane of their widest spread, position and velocity against time) and
+``profiles/<name>.png`` from each ``profiles/<name>.csv`` (numerical points against the exact
+line). Returns the files written (atomically).
 """
 
 from __future__ import annotations
@@ -48,6 +50,56 @@ def plot_timeseries(csv: Path, plt) -> Path | None:
     return out
 
 
+MAX_TRACKS = 20  # lines per panel; more particles would be a smear
+
+
+def plot_particles(h5: Path, plt) -> Path | None:
+    from ibmflow.output.particle_series import read_particle_series, write_particle_xdmf
+
+    s = read_particle_series(h5)
+    if len(s["time"]) == 0:
+        return None
+    write_particle_xdmf(h5)  # current also for a run that stopped between checkpoints
+    t, x = s["time"], s["position"]
+    m = min(MAX_TRACKS, x.shape[1])
+    spread = np.ptp(x.reshape(-1, 3), axis=0)
+    a, b = sorted(np.argsort(spread)[-2:])
+    rows = 3 if "velocity" in s else 2
+    fig = plt.figure(figsize=(10, 3.0 * rows))
+    ax0 = fig.add_subplot(rows, 2, (1, 3))
+    for i in range(m):
+        ax0.plot(x[:, i, a], x[:, i, b], lw=1)
+        ax0.plot(x[-1, i, a], x[-1, i, b], "o", ms=3, color=ax0.lines[-1].get_color())
+    ax0.set_xlabel(f"{'xyz'[a]} (m)")
+    ax0.set_ylabel(f"{'xyz'[b]} (m)")
+    ax0.set_aspect("equal", adjustable="datalim")
+    shown = f"particles {', '.join(str(int(k)) for k in s['particle_id'][:m])}" if m <= 5 else \
+        f"{m} of {x.shape[1]} particles"
+    ax0.set_title(f"trajectories ({shown}; dot: last record)", fontsize=8)
+    panels = [("position", "m", 2), ("velocity", "m/s", 4)] if rows == 3 else [("position", "m", 2)]
+    for name, unit, k in panels:
+        ax = fig.add_subplot(rows, 2, k)
+        for c, style in zip(range(3), ("-", "--", ":")):
+            for i in range(m):
+                ax.plot(t, s[name][:, i, c], style, lw=1, color=f"C{i % 10}",
+                        label="xyz"[c] if i == 0 else None)
+        ax.set_ylabel(f"{name} ({unit})", fontsize=8)
+        ax.legend(fontsize=7, title="component", title_fontsize=7)
+        ax.grid(alpha=0.3)
+    ax = fig.add_subplot(rows, 2, (2 * rows - 1, 2 * rows))
+    speed = np.linalg.norm(s["velocity"] if "velocity" in s else np.gradient(x, t, axis=0), axis=2)
+    for i in range(m):
+        ax.plot(t, speed[:, i], lw=1)
+    ax.set_ylabel("speed (m/s)", fontsize=8)
+    ax.set_xlabel("simulated time (s)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = _save(fig, h5.with_name("particles.png") if h5.name == "particles.h5"
+                else h5.with_suffix(".png"))
+    plt.close(fig)
+    return out
+
+
 def plot_profile(csv: Path, plt) -> Path:
     lines = csv.read_text().splitlines()
     title = lines[0].lstrip("# ")
@@ -80,6 +132,23 @@ def plot_run(folder: str | Path) -> list[Path]:
         p = plot_timeseries(ts, plt)
         if p:
             written.append(p)
+    for h5 in sorted(folder.glob("*.h5")):
+        if _is_particle_series(h5):
+            p = plot_particles(h5, plt)
+            if p:
+                written.append(p)
     for csv in sorted((folder / "profiles").glob("*.csv")):
         written.append(plot_profile(csv, plt))
     return written
+
+
+def _is_particle_series(path: Path) -> bool:
+    import h5py
+
+    from ibmflow.output.particle_series import FORMAT
+
+    try:
+        with h5py.File(path, "r", swmr=True) as f:
+            return f.attrs.get("format") == FORMAT
+    except OSError:
+        return False

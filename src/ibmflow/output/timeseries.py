@@ -1,9 +1,11 @@
 """The scalar time series of a run: ``timeseries.csv`` (step, time, then one column per quantity).
 
-Each record appends one line, flushed and fsynced, so a record costs the same however long the
-file is. A line cut short by a crash is no record: the reader drops a last line without its
-newline or with the wrong number of fields. A restarted run rewrites the file once, atomically,
-with the rows up to its checkpoint's step, and appends from there.
+Records are kept in memory and appended in blocks (``ibmflow.output.blocks``): one write, flush
+and fsync per block of ``block`` rows, or sooner once ``flush_seconds`` of wall time have passed,
+and before every checkpoint, so a record costs the same however long the file is. A block is
+appended whole rows first; a line cut short by a crash is no record: the reader drops a last line
+without its newline or with the wrong number of fields. A restarted run rewrites the file once,
+atomically, with the rows up to its checkpoint's step, and appends from there.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import os
 from pathlib import Path
 
 from ibmflow.output.atomic import atomic_path
+from ibmflow.output.blocks import BlockBuffer
 
 
 def _parse(text: str) -> tuple[list[str], list[list[float]]]:
@@ -43,7 +46,8 @@ def _line(row) -> str:
 
 
 class TimeSeriesWriter:
-    def __init__(self, path: Path, quantities, cache, start_step: int = 0):
+    def __init__(self, path: Path, quantities, cache, start_step: int = 0, block: int = 1,
+                 flush_seconds: float = 0.0):
         self.path = Path(path)
         self.columns = ["step", "time"] + list(quantities)
         self.quantities = list(quantities)
@@ -60,18 +64,25 @@ class TimeSeriesWriter:
             tmp.write_text(head.getvalue() + "".join(_line(r) for r in rows))
         if rows:
             self.last_step = int(rows[-1][0])
+        self.blocks = BlockBuffer(self._append, block, flush_seconds)
+
+    def _append(self, lines: list[str]) -> None:
+        with open(self.path, "a", newline="") as fh:
+            fh.write("".join(lines))
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def flush(self) -> None:
+        self.blocks.flush()
 
     def __call__(self, sim) -> None:
         if self.last_step == sim.step_count:
             return
         vals = self.cache.get(sim, self.quantities)
-        line = _line([sim.step_count, sim.time] + [vals[q] for q in self.quantities])
-        with open(self.path, "a", newline="") as fh:
-            fh.write(line)
-            fh.flush()
-            os.fsync(fh.fileno())
+        self.blocks.add(_line([sim.step_count, sim.time] + [vals[q] for q in self.quantities]))
         self.last_step = sim.step_count
 
     def close(self, sim, ok: bool) -> None:
         if ok:
             self(sim)  # the last step, whatever the schedule
+        self.flush()  # a failed run keeps the records up to its last good step

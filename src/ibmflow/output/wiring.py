@@ -21,6 +21,13 @@ class Outputs:
         self.writers: list = []
         self.finishers: list = []
 
+    def flush(self) -> None:
+        """Write out what the block writers hold (before a checkpoint: a restart from it then
+        finds every record up to its step on disk)."""
+        for w in self.writers:
+            if hasattr(w, "flush"):
+                w.flush()
+
     def close(self, sim, ok: bool) -> None:
         errors = []
         for w in self.writers:
@@ -35,6 +42,24 @@ class Outputs:
             raise errors[0]
 
 
+def checkpoint_meta(sim) -> dict:
+    from ibmflow import __version__
+
+    return {"scene": json.dumps(sim.scene.model_dump(mode="json")), "version": __version__,
+            "run_id": getattr(sim, "run_id", ""), "threads": sim.threads}
+
+
+def save_interrupt_checkpoint(sim, out_dir=None) -> Path:
+    """The state of an interrupted run as a numbered checkpoint, for ``--restart``."""
+    from ibmflow.output.checkpoint import checkpoint_name, write_checkpoint
+
+    out = Path(out_dir) if out_dir is not None else Path("runs") / sim.scene.name
+    cp = getattr(getattr(sim.scene, "output", None), "checkpoint", None)
+    folder = out / (cp.folder if cp is not None else "checkpoints")
+    return write_checkpoint(folder / checkpoint_name(sim.step_count), sim.state_dict(),
+                            checkpoint_meta(sim))
+
+
 def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=None) -> Outputs:
     outputs = Outputs()
     out = Path(out_dir) if out_dir is not None else Path("runs") / sim.scene.name
@@ -45,11 +70,12 @@ def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=No
         state, meta = read_checkpoint(restart)
         sim.load_state_dict(state)
         run_id = str(meta.get("run_id", run_id))
+    sim.run_id = run_id
     if out_dir is not None:
         folder = cfg.checkpoint.folder if cfg.checkpoint is not None else "checkpoints"
         sim.failure_checkpoint = out / folder / "last_good.h5"
     if cfg.diagnostics is None and cfg.rerun is None and rerun is None and cfg.hdf5 is None \
-            and cfg.checkpoint is None and cfg.plot is None:
+            and cfg.checkpoint is None and cfg.plot is None and cfg.particle_series is None:
         return outputs
 
     from ibmflow.output.scalars import ScalarCache
@@ -66,8 +92,15 @@ def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=No
         from ibmflow.output.timeseries import TimeSeriesWriter
 
         series = TimeSeriesWriter(out / "timeseries.csv", cfg.diagnostics.quantities, cache,
-                                  sim.step_count)
+                                  sim.step_count, cfg.diagnostics.block,
+                                  cfg.diagnostics.flush_seconds)
         add(cfg.diagnostics, series, "diagnostics")
+    if cfg.particle_series is not None and sim.particles is not None:
+        from ibmflow.output.particle_series import ParticleSeriesWriter
+
+        add(cfg.particle_series,
+            ParticleSeriesWriter(out / cfg.particle_series.file, cfg.particle_series, sim),
+            "particle_series")
     if cfg.hdf5 is not None:
         from ibmflow.output.hdf5 import Hdf5Writer
 
@@ -81,13 +114,11 @@ def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=No
         target = rerun or section.target
         add(section, RerunStream(sim, section, target, out, cache, run_id), "rerun")
     if cfg.checkpoint is not None:
-        from ibmflow import __version__
         from ibmflow.output.checkpoint import CheckpointWriter
 
-        meta = {"scene": json.dumps(sim.scene.model_dump(mode="json")), "version": __version__,
-                "run_id": run_id, "threads": sim.threads}
+        meta = checkpoint_meta(sim)
         add(cfg.checkpoint, CheckpointWriter(out / cfg.checkpoint.folder, cfg.checkpoint.keep, meta,
-                                             sim.step_count),
+                                             sim.step_count, before=outputs.flush),
             "checkpoint", initial=False)
     if cfg.plot is not None and cfg.plot.figures:
         from ibmflow.output.profiles import write_profiles
