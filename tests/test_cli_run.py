@@ -1,6 +1,8 @@
 """ibmflow run: summary.json with diagnostics, cost and threads."""
 
 import json
+import os
+from pathlib import Path
 
 from ibmflow.cli import main
 
@@ -24,3 +26,46 @@ def test_run_invalid_scene_exits_2(tmp_path, example, capsys):
     assert main(["run", example("plane_couette.yaml"), "--set", "fluid.viscosity=-1",
                  "--out", str(tmp_path)]) == 2
     assert "fluid.viscosity" in capsys.readouterr().err
+
+
+COUETTE = os.path.join(os.path.dirname(__file__), "..", "examples", "plane_couette.yaml")
+
+
+def _couette(out, *extra):
+    return main(["run", COUETTE, "--out", str(out), "--threads", "1", "--quiet",
+                 "--set", "time.end=2e-6", *extra])
+
+
+def _snapshot(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name != ".ibmflow.lock"}
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, capsys):
+    from ibmflow.output.folder import lock_folder
+
+    out = tmp_path / "busy"
+    with lock_folder(out):  # another run holds the folder
+        assert _couette(out) == 2
+    err = capsys.readouterr().err
+    assert f"{out} is in use by another run (pid " in err
+    assert _snapshot(out) == {}  # nothing written
+    assert _couette(out) == 0  # free again once the holder is done
+
+
+def test_a_fresh_run_into_an_earlier_runs_folder_needs_overwrite(tmp_path, capsys):
+    out = tmp_path / "old"
+    assert _couette(out, "--set", "output.checkpoint={every: 5}") == 0
+    before = _snapshot(out)
+    assert any(str(p).startswith("checkpoints") for p in before)
+    capsys.readouterr()
+    assert _couette(out) == 2
+    err = capsys.readouterr().err
+    assert "holds an earlier run's outputs (checkpoints/, scene.json, summary.json)" in err
+    assert "--overwrite" in err and f"--restart {out}" in err
+    assert _snapshot(out) == before  # nothing touched
+    (out / "notes.txt").write_text("mine")
+    assert _couette(out, "--overwrite") == 0
+    after = _snapshot(out)
+    assert not any(str(p).startswith("checkpoints") for p in after)  # the old run's: cleared
+    assert after[Path("notes.txt")] == b"mine"  # not a run's: kept

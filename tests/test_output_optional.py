@@ -25,7 +25,8 @@ def test_no_output_section_imports_neither_rerun_nor_matplotlib(tmp_path, exampl
     res = run_probe("run", example("taylor_green.yaml"), "--set", "domain.cells=[16,16,2]",
                     "--set", "time.steps=3", "--threads", "1", "--quiet", "--out", str(out))
     assert res == {"code": 0, "modules": []}
-    assert sorted(p.name for p in out.iterdir()) == ["scene.json", "summary.json"]
+    # and writes nothing else (the lock that keeps other runs out of the folder aside)
+    assert sorted(p.name for p in out.iterdir()) == [".ibmflow.lock", "scene.json", "summary.json"]
 
 
 def test_the_probe_sees_an_import(tmp_path):

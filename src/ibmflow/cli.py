@@ -91,9 +91,7 @@ def _print_summary(summary: dict, out: Path) -> None:
 
 def cmd_run(args) -> int:
     from ibmflow.config.loader import ConfigError
-    from ibmflow.output.atomic import write_json
-    from ibmflow.output.rerun_stream import MissingExtra
-    from ibmflow.simulation import InstabilityError, run_scene
+    from ibmflow.output.folder import FolderInUse, lock_folder
 
     try:
         scene = _load(args)
@@ -101,7 +99,29 @@ def cmd_run(args) -> int:
         print(exc.format(), file=sys.stderr)
         return EXIT_INVALID
     out = Path(args.out or Path("runs") / scene.name)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with lock_folder(out):
+            return _run_locked(args, scene, out)
+    except FolderInUse as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+
+
+def _run_locked(args, scene, out: Path) -> int:
+    from ibmflow.dem.limits import SubstepLimitError
+    from ibmflow.output.atomic import write_json
+    from ibmflow.output.folder import clear, earlier_outputs
+    from ibmflow.output.rerun_stream import MissingExtra
+    from ibmflow.simulation import InstabilityError, run_scene
+
+    found = earlier_outputs(out, scene) if args.restart is None else []
+    if found and not args.overwrite:
+        names = ", ".join(p.name + ("/" if p.is_dir() else "") for p in found)
+        print(f"error: {out} holds an earlier run's outputs ({names}); nothing was changed. Give "
+              f"--overwrite to clear them, --restart {out} to continue that run, or another --out",
+              file=sys.stderr)
+        return EXIT_INVALID
+    clear(found)
     write_json(out / "scene.json", scene.model_dump(mode="json"))
     progress = args.progress if args.progress is not None else None
     rerun = args.rerun
@@ -113,7 +133,7 @@ def cmd_run(args) -> int:
     except InstabilityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
-    except MissingExtra as exc:
+    except (MissingExtra, SubstepLimitError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     except (FileNotFoundError, ValueError) as exc:
@@ -199,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--threads", type=int, help="numba and FFT threads (default: all cores)")
     sp.add_argument("--progress", type=int, metavar="N", help="progress line every N steps")
     sp.add_argument("--quiet", action="store_true", help="do not print the summary")
+    sp.add_argument("--overwrite", action="store_true",
+                    help="clear an earlier run's outputs in --out (refused without it)")
     sp.add_argument("--rerun", metavar="out.rrd|spawn|connect[=ADDR]",
                     help="stream to Rerun: save a recording, open a viewer, or connect to one")
     sp.add_argument("--restart", metavar="CKPT",

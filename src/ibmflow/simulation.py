@@ -139,7 +139,8 @@ class Simulation:
             self.dem = DemSolver(self.particles, list(scene.interactions), dom.lengths, dom.periodic,
                                  gravity=scene.gravity, steps_per_contact=scene.dem.steps_per_contact,
                                  fluid_density=scene.fluid.density if scene.fluid else None,
-                                 wall_velocity=self.grid.wall_velocity, skin=scene.dem.skin)
+                                 wall_velocity=self.grid.wall_velocity, skin=scene.dem.skin,
+                                 max_substeps=scene.dem.max_substeps)
         if self.fluid is not None:
             from ibmflow.forcing.coupling import ParticleCoupling
 

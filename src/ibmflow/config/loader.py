@@ -163,6 +163,7 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
     particles = getattr(scene, "particles", None)
     forcing = getattr(scene, "forcing", None)
     interactions = getattr(scene, "interactions", [])
+    state, built = None, True  # the spheres, built once for the checks that need them
     if interactions and particles is None:
         errors.append(("interactions", "interactions need a particles section"))
     if interactions and particles is not None and _has_prescribed(particles):
@@ -184,8 +185,9 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
             try:
                 from ibmflow.config.particles import build_particles
 
-                build_particles(particles, dom.lengths, dom.periodic)
+                state = build_particles(particles, dom.lengths, dom.periodic)
             except ValueError as exc:
+                built = False
                 errors.append(("particles", str(exc)))
         if forcing is not None and particles is not None and not errors:
             errors += REGISTRIES["forcing"].get(forcing.kind).check(forcing, scene)
@@ -208,4 +210,54 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
         params = getattr(scene, section, None)
         if params is not None:
             errors += REGISTRIES[section].get(params.kind).check(params, scene)
+    if interactions and particles is not None and built:
+        errors += _substep_check(scene, state)
+    from ibmflow.output.particle_series import check_scene
+
+    errors += check_scene(scene)
     return errors
+
+
+def _outer_step(scene: BaseScene) -> tuple[float, str] | None:
+    """The largest step ``Simulation.choose_dt`` can take, and where it comes from."""
+    from ibmflow.fluid.timestepper import viscous_dt_limit
+    from ibmflow.grid import Grid
+
+    t = scene.time
+    if t.dt != "auto":
+        dt, step = float(t.dt), "time.dt"
+    elif scene.fluid is None:
+        if t.dt_max is None:
+            return None  # reported above
+        dt, step = float(t.dt_max), "time.dt_max"
+    else:  # with particles dt: auto is held to cfl x the explicit viscous limit
+        dom = scene.domain
+        dt = t.cfl * viscous_dt_limit(Grid(dom.n, dom.lengths, dom.periodic), scene.fluid.nu)
+        step = f"dt: auto, at most time.cfl = {t.cfl:g} x the explicit viscous limit"
+        if t.dt_max is not None and t.dt_max < dt:
+            dt, step = float(t.dt_max), "time.dt_max"
+    if t.end is not None and t.end < dt:
+        dt, step = float(t.end), "time.end"
+    return dt, step
+
+
+def _substep_check(scene: BaseScene, state) -> list[tuple[str, str]]:
+    """DEM sub-steps per outer step within dem.max_substeps (``ibmflow.dem.limits``)."""
+    from ibmflow.dem.limits import pair_scales, substep_errors
+
+    dom = scene.domain
+    outer = _outer_step(scene)
+    if outer is None:
+        return []
+    if state is None:
+        from ibmflow.config.particles import build_particles
+
+        try:
+            state = build_particles(scene.particles, dom.lengths, dom.periodic)
+        except ValueError as exc:
+            return [("particles", str(exc))]
+    dt, step = outer
+    scales = pair_scales(state.mass, state.radius, state.constraint, not all(dom.periodic))
+    return substep_errors(list(scene.interactions), scales, scene.dem.steps_per_contact, dt,
+                          scene.dem.max_substeps, step,
+                          "fluid step" if scene.fluid is not None else "step (no fluid)")

@@ -165,6 +165,9 @@ class DemConfig(Model):
         32, description="DEM sub-steps per contact duration t_c = pi sqrt(m*/k_n)")
     skin: Annotated[Length, Field(gt=0)] | None = Field(
         None, description="neighbour-list skin (default: a tenth of the smallest diameter)")
+    max_substeps: Annotated[int, Field(ge=1)] = Field(
+        1000, description="DEM sub-steps allowed per fluid (outer) step; a scene whose largest "
+                          "step needs more is refused at validation, naming the stiff parameter")
 
 
 class Averaging(Model):

@@ -2,9 +2,10 @@
 
 ``advance(dt_outer)`` takes as many equal sub-steps as the stiffest model needs: a contact of
 duration t_c = pi sqrt(m*/k_n) gets ``steps_per_contact`` of them (issue 4), so the fluid step
-never shrinks for a stiff contact. The sub-steps are velocity Verlet (kick-drift-kick) with the
-forces evaluated at velocities predicted to the end of the step (see ``loop.py``), the
-hydrodynamic force and torque held constant over them.
+never shrinks for a stiff contact. With ``max_substeps`` an outer step that needs more sub-steps
+is refused (``SubstepLimitError``), never clamped (``limits.py``). The sub-steps are velocity
+Verlet (kick-drift-kick) with the forces evaluated at velocities predicted to the end of the step
+(see ``loop.py``), the hydrodynamic force and torque held constant over them.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from ibmflow.dem.codegen import dem_module
+from ibmflow.dem.limits import (SubstepLimitError, model_steps, pair_scales, substep_errors,
+                                substeps_needed)
 from ibmflow.particles.state import FIXED, ParticleState
 from ibmflow.registry import REGISTRIES
 
@@ -30,13 +33,13 @@ class DemSolver:
     walls at 0 and L), ``gravity`` (m/s^2), ``steps_per_contact`` (sub-steps per contact
     duration), ``fluid_density`` (adds buoyancy -rho_f V g), ``wall_velocity`` ((3, 2, 3):
     axis, low/high, velocity), ``skin`` (Verlet-list skin, default a tenth of the smallest
-    diameter).
+    diameter), ``max_substeps`` (sub-steps allowed per ``advance``; None: no bound).
     """
 
     def __init__(self, state: ParticleState, interactions: Sequence[Any], lengths, periodic,
                  gravity=(0.0, 0.0, 0.0), steps_per_contact: int = 32,
                  fluid_density: float | None = None, wall_velocity=None,
-                 skin: float | None = None):
+                 skin: float | None = None, max_substeps: int | None = None):
         if steps_per_contact < 1:
             raise ValueError(f"steps_per_contact must be >= 1, got {steps_per_contact}")
         self.state = state
@@ -47,6 +50,7 @@ class DemSolver:
         self.periodic = np.asarray(periodic, dtype=np.bool_).reshape(3)
         self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3)
         self.steps_per_contact = int(steps_per_contact)
+        self.max_substeps = None if max_substeps is None else int(max_substeps)
         self.fluid_density = fluid_density
         self.walls = np.array([2 * a + s for a in range(3) if not self.periodic[a] for s in (0, 1)],
                               dtype=np.int64)
@@ -115,24 +119,19 @@ class DemSolver:
         return np.sort(q, axis=1) if len(q) else q.reshape(-1, 2)
 
     # ---- sub-step size ----------------------------------------------------------------------
-    def _extremes(self) -> tuple[float, float]:
+    def _scales(self) -> list[tuple[float, float]]:
         s = self.state
-        free = s.constraint != FIXED
-        if not np.any(free):
-            return math.inf, 0.0
-        m = s.mass[free]
-        return float(m.min()) / 2.0 if len(s) > 1 else float(m.min()), float(s.radius.max())
+        return pair_scales(s.mass, s.radius, s.constraint, len(self.walls) > 0)
 
     def _max_dt(self) -> float:
-        meff, reff = self._extremes()
-        dts = [m.max_dt(p, meff, reff, self.steps_per_contact)
-               for m, p in zip(self.models, self.params)]
-        # sphere-wall pairs have m* = m and R = r, softer in time; also check them
-        if len(self.walls):
-            mw = 2.0 * meff if len(self.state) > 1 else meff
-            dts += [m.max_dt(p, mw, reff, self.steps_per_contact)
-                    for m, p in zip(self.models, self.params)]
-        return min(dts + [math.inf])
+        return min([dt for dt, _, _ in model_steps(self.params, self._scales(),
+                                                   self.steps_per_contact)] + [math.inf])
+
+    def substep_errors(self, dt_outer: float, max_substeps: int, step: str = "",
+                       outer: str = "outer step") -> list[tuple[str, str]]:
+        """(field path, message) for each model needing more than max_substeps per dt_outer."""
+        return substep_errors(self.params, self._scales(), self.steps_per_contact, dt_outer,
+                              max_substeps, step, outer)
 
     def contact_time(self) -> float:
         """t_c = pi sqrt(m*/k_n) of the stiffest model for the lightest pair (inf: no contacts)."""
@@ -144,7 +143,7 @@ class DemSolver:
         return int(self._counters[0])
 
     def substeps_for(self, dt_outer: float) -> int:
-        return max(1, math.ceil(dt_outer / self._dt_max - 1e-9)) if math.isfinite(self._dt_max) else 1
+        return substeps_needed(dt_outer, self._dt_max)
 
     # ---- stepping ---------------------------------------------------------------------------
     def _external(self, hydro_force, hydro_torque) -> tuple[np.ndarray, np.ndarray]:
@@ -174,6 +173,9 @@ class DemSolver:
         """Advance by dt_outer in equal sub-steps, hydrodynamic force and torque held constant."""
         s = self.state
         nsub = self.substeps_for(dt_outer)
+        if self.max_substeps is not None and nsub > self.max_substeps:
+            raise SubstepLimitError(self.substep_errors(dt_outer, self.max_substeps,
+                                                        "DemSolver.advance"))
         self.substeps = nsub
         if len(s) == 0:
             self.time += dt_outer

@@ -23,7 +23,10 @@ A model is a class registered in ``REGISTRIES["interactions"]`` with
   serves both;
 - ``pack(params) -> float64 array``; ``reach(params, rmax)``: the largest surface gap with a
   non-zero force (neighbour-search range); ``max_dt(params, meff, reff, steps_per_contact)``: the
-  largest stable DEM step this model allows; ``history_size``: floats of history per contact.
+  largest stable DEM step this model allows; ``history_size``: floats of history per contact;
+  optionally ``step_advice(params, meff, reff, steps_per_contact, dt)``: the field that makes
+  ``max_dt`` short and what it must become for a step of ``dt`` (for the message of a scene that
+  needs more than ``dem.max_substeps``).
 
 The DEM loop is generated per combination of models and compiled with the pair functions inlined
 (``ibmflow.dem.codegen``), so a plugin runs in the same compiled loop as the built-ins.
@@ -57,6 +60,27 @@ class Interaction:
     @staticmethod
     def max_dt(params: Any, meff: float, reff: float, steps_per_contact: int) -> float:
         return math.inf
+
+    @staticmethod
+    def step_advice(params: Any, meff: float, reff: float, steps_per_contact: int,
+                    dt: float) -> tuple[str, str]:
+        """(field, advice) for ``max_dt >= dt``; ('', '') gives a generic message."""
+        return "", ""
+
+
+def allowed_stiffness(meff: float, steps_per_contact: int, dt: float) -> float:
+    """The largest stiffness k with ``stiffness_dt(k, meff, steps_per_contact) >= dt``."""
+    return meff * (math.pi / (steps_per_contact * dt)) ** 2
+
+
+def bound_text(x: float, upper: bool) -> str:
+    """x to 3 digits, rounded to the side that keeps the bound it states (<= x or >= x)."""
+    if not math.isfinite(x) or x == 0.0:
+        return f"{x:g}"
+    e = math.floor(math.log10(abs(x))) - 2
+    q = x / 10.0**e
+    q = math.floor(q * (1 + 1e-12)) if upper else math.ceil(q * (1 - 1e-12))
+    return f"{q * 10.0**e:.3g}"
 
 
 def stiffness_dt(stiffness: float, meff: float, steps_per_contact: int) -> float:

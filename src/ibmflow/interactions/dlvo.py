@@ -6,6 +6,11 @@ Z = 64 pi eps0 eps (kT/e)^2 tanh^2(z e psi0 / 4kT) (eq. (33)). With R = R1 R2/(R
 (sphere-wall: R = R1), energy W = -A R/(6h) + R Z exp(-kappa h), force
 F = -dW/dh = -A R/(6 h^2) + kappa R Z exp(-kappa h) (fig. 1-18, 1-21); h -> max(h, h0), zero
 beyond the outer range.
+
+The force is flat below h0, so its stiffness |dF/dh| is largest at h0: at most
+A R/(3 h0^3) + kappa^2 R Z exp(-kappa h0), which is bounded in kappa (largest, 4 e^-2 R Z/h0^2,
+at 1/kappa = h0/2). For 1/kappa << h0 the double layer is screened by the cutoff: relative to the
+van der Waals force it is at most exp(g(h0)), g as in ``dlvo_barrier`` (docs/interactions.md).
 """
 
 from __future__ import annotations
@@ -17,9 +22,10 @@ import numpy as np
 from numba import njit
 from pydantic import Field, model_validator
 from scipy.optimize import brentq
+from scipy.special import lambertw
 
 from ibmflow.config.base import Energy, Length, Model
-from ibmflow.interactions.base import Interaction, stiffness_dt
+from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
 from ibmflow.interactions.van_der_waals import check_ranges
 from ibmflow.registry import REGISTRIES
 
@@ -95,6 +101,50 @@ def dlvo_barrier(params, r1: float, r2: float | None = None) -> dict[str, float]
             "secondary_minimum": float(dlvo_energy(params, reff, hs)), "secondary_position": hs}
 
 
+def double_layer_weight(params) -> float:
+    """Largest ratio of the double-layer force to the van der Waals force over h >= h0.
+
+    The ratio is exp(g(h)), g as in ``dlvo_barrier``, largest at h = 2/kappa; with the cutoff
+    h -> max(h, h0) it is exp(g(max(h0, 2/kappa))). Far below 1, dlvo acts as van_der_waals with
+    the same hamaker, cutoff and outer_range.
+    """
+    return math.exp(_log_weight(params))
+
+
+def _log_weight(params) -> float:
+    kappa, z, a = 1.0 / params.debye(), params.z(), params.hamaker
+    if z <= 0.0:
+        return -math.inf
+    h = max(params.cutoff, 2.0 / kappa)
+    return 2.0 * math.log(h) - kappa * h + math.log(6.0 * kappa * z / a)
+
+
+def _weight_text(params) -> str:
+    g = _log_weight(params)
+    return f"{math.exp(g):.2g}" if g > -690.0 else f"exp({g:.4g})"
+
+
+def screened_debye_length(params, weight: float = 1e-6) -> float:
+    """The Debye length at and below which ``double_layer_weight`` is at most ``weight``.
+
+    For kappa h0 >= 2 the weight is (6 Z h0/A) x e^-x with x = kappa h0 (eq. (33) and the force
+    above); x e^-x = w A/(6 Z h0) has its large root x = -W_-1(-w A/(6 Z h0)) (Lambert W).
+    """
+    z, a, h0 = params.z(), params.hamaker, params.cutoff
+    if z <= 0.0:
+        return math.inf
+    c = weight * a / (6.0 * z * h0)
+    if c >= 2.0 * math.exp(-2.0):  # below weight already at kappa h0 = 2
+        return h0 / 2.0
+    return h0 / (-float(lambertw(-c, -1).real))
+
+
+def _stiffness(hamaker, cutoff, kappa, z, reff) -> tuple[float, float]:
+    """|dF/dh| bounds at the cutoff: A R/(3 h0^3) and kappa^2 R Z exp(-kappa h0)."""
+    kd = reff * z * math.exp(2.0 * math.log(kappa) - kappa * cutoff) if z > 0.0 else 0.0
+    return hamaker * reff / (3.0 * cutoff**3), kd
+
+
 @REGISTRIES["interactions"].register("dlvo")
 class DLVO(Interaction):
     """van der Waals plus double-layer repulsion, sphere-sphere and sphere-wall (seed ch. 1)."""
@@ -143,6 +193,53 @@ class DLVO(Interaction):
 
     @staticmethod
     def max_dt(params, meff, reff, steps_per_contact):
-        kappa = 1.0 / params.debye()
-        k = params.hamaker * reff / (3.0 * params.cutoff**3) + kappa**2 * reff * params.z()
-        return stiffness_dt(k, meff, steps_per_contact)
+        # the force is flat below h0: both terms' |dF/dh| are largest at the cutoff
+        kv, kd = _stiffness(params.hamaker, params.cutoff, 1.0 / params.debye(), params.z(), reff)
+        return stiffness_dt(kv + kd, meff, steps_per_contact)
+
+    @staticmethod
+    def step_advice(params, meff, reff, steps_per_contact, dt):
+        k = allowed_stiffness(meff, steps_per_contact, dt)
+        a, h0, z, lam = params.hamaker, params.cutoff, params.z(), params.debye()
+        kv, kd = _stiffness(a, h0, 1.0 / lam, z, reff)
+        scale = f"(R = {reff:.3g} m, m* = {meff:.3g} kg)"
+        if kv < k and z > 0.0:
+            # kappa^2 R Z exp(-kappa h0) <= k - kv: with x = kappa h0, x^2 e^-x <= c, whose two
+            # roots are x = -2 W(-sqrt(c)/2) on the branches 0 and -1 (Lambert W)
+            c = (k - kv) * h0 * h0 / (reff * z)
+            w = max(-math.sqrt(c) / 2.0, -math.exp(-1.0))
+            x_thick, x_thin = (-2.0 * float(lambertw(w, b).real) for b in (0, -1))
+            thick, thin = h0 / x_thick, h0 / x_thin
+            text = (f"the double-layer stiffness kappa^2 R Z exp(-kappa h0) at the cutoff h0 = "
+                    f"{h0:.3g} m is {kd:.3g} N/m {scale}, at most {k - kv:.3g} N/m fits")
+            if lam < h0:
+                text += (f"; the double layer is thinner than the cutoff, which screens it once "
+                         f"debye_length <= {bound_text(screened_debye_length(params), True)} m "
+                         f"(below 1e-6 of the van der Waals force at every gap; now "
+                         f"{_weight_text(params)} times it): dlvo then acts as "
+                         f"van_der_waals with the same hamaker, cutoff and outer_range "
+                         f"(docs/interactions.md)")
+            if params.debye_length is not None:
+                return "debye_length", (text + f"; use debye_length >= {bound_text(thick, False)} m"
+                                        f" or <= {bound_text(thin, True)} m")
+            i0 = params.ionic_strength  # I scales as kappa^2, eq. (27)
+            return "ionic_strength", (text + f"; use ionic_strength <= "
+                                      f"{bound_text(i0 * (lam / thick) ** 2, True)} mol/L or >= "
+                                      f"{bound_text(i0 * (lam / thin) ** 2, False)} mol/L")
+        # the van der Waals term alone is too stiff: both terms fall as h0 grows
+        kappa = 1.0 / lam
+
+        def excess(h):
+            return sum(_stiffness(a, h, kappa, z, reff)) - k
+
+        hi = h0
+        while excess(hi) > 0.0:
+            hi *= 2.0
+        h = brentq(excess, h0, hi, rtol=1e-12)
+        text = (f"the van der Waals stiffness A R/(3 h0^3) at the cutoff is {kv:.3g} N/m {scale}, "
+                f"more than the {k:.3g} N/m that fits; use cutoff >= {bound_text(h, False)} m")
+        if double_layer_weight(params) < 1e-6:
+            text += (f" (the double layer, debye_length {lam:.3g} m, is screened by the cutoff, "
+                     f"at most {_weight_text(params)} times the van der Waals force: dlvo acts as "
+                     f"van_der_waals)")
+        return "cutoff", text

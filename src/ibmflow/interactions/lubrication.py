@@ -16,7 +16,7 @@ from numba import njit
 from pydantic import Field, model_validator
 
 from ibmflow.config.base import Length, Model, Viscosity
-from ibmflow.interactions.base import Interaction
+from ibmflow.interactions.base import Interaction, bound_text
 from ibmflow.interactions.van_der_waals import check_ranges
 from ibmflow.registry import REGISTRIES
 
@@ -64,3 +64,11 @@ class Lubrication(Interaction):
         # explicit damping is stable for dt < 2 m*/c; keep dt <= m*/c
         c = 6.0 * math.pi * params.viscosity * reff**2 * (1.0 / params.inner_cutoff - 1.0 / params.outer_range)
         return meff / c
+
+    @staticmethod
+    def step_advice(params, meff, reff, steps_per_contact, dt):
+        # m*/c >= dt with c = 6 pi mu R^2 (1/h_in - 1/h_out)
+        b = 6.0 * math.pi * params.viscosity * reff**2
+        hin = 1.0 / (meff / (dt * b) + 1.0 / params.outer_range)
+        return "inner_cutoff", (f"the damping 6 pi mu R^2 (1/h_in - 1/h_out) of m* = {meff:.3g} kg, "
+                                f"R = {reff:.3g} m; use inner_cutoff >= {bound_text(hin, False)} m")

@@ -24,7 +24,7 @@ from numba import njit
 from pydantic import Field
 
 from ibmflow.config.base import Model, Stiffness
-from ibmflow.interactions.base import Interaction, stiffness_dt
+from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
 from ibmflow.registry import REGISTRIES
 
 
@@ -128,3 +128,14 @@ class SpringDashpot(Interaction):
     def max_dt(params, meff, reff, steps_per_contact):
         kt = params.tangential_stiffness or 0.0
         return stiffness_dt(max(params.normal_stiffness, kt), meff, steps_per_contact)
+
+    @staticmethod
+    def step_advice(params, meff, reff, steps_per_contact, dt):
+        kt = params.tangential_stiffness or 0.0
+        k = allowed_stiffness(meff, steps_per_contact, dt)
+        field = "tangential_stiffness" if kt > params.normal_stiffness else "normal_stiffness"
+        over = [f for f, v in (("normal_stiffness", params.normal_stiffness),
+                               ("tangential_stiffness", kt)) if v > k]
+        tc = math.pi * math.sqrt(meff / max(params.normal_stiffness, kt))
+        return field, (f"the contact time pi sqrt(m*/k) is {tc:.3g} s (m* = {meff:.3g} kg); use "
+                       f"{' and '.join(over)} <= {bound_text(k, True)} N/m")

@@ -15,7 +15,7 @@ from numba import njit
 from pydantic import Field, model_validator
 
 from ibmflow.config.base import Energy, Length, Model
-from ibmflow.interactions.base import Interaction, stiffness_dt
+from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
 from ibmflow.registry import REGISTRIES
 
 
@@ -71,3 +71,11 @@ class VanDerWaals(Interaction):
     def max_dt(params, meff, reff, steps_per_contact):
         # stiffness dF/dh at the cutoff: A R / (3 h0^3)
         return stiffness_dt(params.hamaker * reff / (3.0 * params.cutoff**3), meff, steps_per_contact)
+
+    @staticmethod
+    def step_advice(params, meff, reff, steps_per_contact, dt):
+        k = allowed_stiffness(meff, steps_per_contact, dt)
+        h0 = (params.hamaker * reff / (3.0 * k)) ** (1.0 / 3.0)
+        return "cutoff", (f"the stiffness A R/(3 h0^3) at the cutoff is "
+                          f"{params.hamaker * reff / (3.0 * params.cutoff**3):.3g} N/m "
+                          f"(R = {reff:.3g} m, m* = {meff:.3g} kg); use cutoff >= {bound_text(h0, False)} m")
