@@ -69,3 +69,42 @@ def test_a_fresh_run_into_an_earlier_runs_folder_needs_overwrite(tmp_path, capsy
     after = _snapshot(out)
     assert not any(str(p).startswith("checkpoints") for p in after)  # the old run's: cleared
     assert after[Path("notes.txt")] == b"mine"  # not a run's: kept
+
+
+def test_a_full_disk_mid_run_is_a_clear_error_and_keeps_earlier_outputs(tmp_path, capsys,
+                                                                       monkeypatch):
+    """ENOSPC while the time series writes out a block: exit 4 with the path and the reason, no
+    traceback; the checkpoint written before is intact and restartable."""
+    import errno
+
+    from ibmflow.output import checkpoint as ck
+    from ibmflow.output.timeseries import TimeSeriesWriter
+
+    out = tmp_path / "full"
+    calls = {"n": 0}
+    real = TimeSeriesWriter._append
+
+    def append(self, lines):
+        calls["n"] += 1
+        if calls["n"] > 2:  # after the checkpoint of step 4 flushed the second block
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        real(self, lines)
+
+    monkeypatch.setattr(TimeSeriesWriter, "_append", append)
+    code = _couette(out, "--set", "output.checkpoint={every: 4}",
+                    "--set", "output.diagnostics={every: 1, block: 3}")
+    err = capsys.readouterr().err
+    assert code == 4, err
+    assert f"No space left on device: {out / 'timeseries.csv'}" in err and "Traceback" not in err
+    assert ck.read_checkpoint(out / "checkpoints")[0]["step"] >= 4
+
+
+def test_temporary_files_a_killed_run_left_are_removed(tmp_path):
+    out = tmp_path / "killed"
+    assert _couette(out, "--set", "output.checkpoint={every: 5}") == 0
+    left = [out / ".summary.json.abc123.tmp", out / "checkpoints" / ".ckpt_000000010.h5.x1.tmp",
+            out / ".timeseries.csv.q9.tmp"]
+    for p in left:
+        p.write_bytes(b"half")
+    assert _couette(out, "--restart", str(out), "--set", "time.end=4e-6") == 0
+    assert not any(p.exists() for p in left)

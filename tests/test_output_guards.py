@@ -172,3 +172,35 @@ def test_spheres_through_each_other_stop_the_run_naming_them(example):
         sim.run()
     gap = abs(sim.particles.position[1, 2] - sim.particles.position[0, 2])
     assert gap < 1.0 - 0.25  # the state it stopped on: more than half a radius of overlap
+
+
+def test_the_cfl_guard_measures_the_field_the_step_starts_from(example):
+    """Crank-Nicolson at dt = 0.5 on a strongly viscous Taylor-Green vortex (nu = 1, 16 cells):
+    the step starts at an advective CFL number of 2.5, beyond the RK3 bound sqrt(3), and damps the
+    field it leaves to a CFL number below 1. The guard must judge the start field: it stops the
+    run instead of letting the damped end field pass it."""
+    import pytest
+
+    from ibmflow.config.loader import load_scene
+    from ibmflow.simulation import InstabilityError, Simulation
+
+    scene = load_scene(example("taylor_green.yaml"), [
+        "domain.cells=[16,16,2]", "time.steps=1", "time.dt=0.5", "time.viscous=crank_nicolson",
+        "fluid.viscosity=1.0", "reference=null"])
+    sim = Simulation(scene, 1)
+    with pytest.raises(InstabilityError, match=r"advective CFL number 2.5 exceeds the limit 1.732"):
+        sim.run()
+
+
+def test_a_non_finite_state_is_never_kept_as_last_good(example):
+    import numpy as np
+    import pytest
+
+    from ibmflow.config.loader import load_scene
+    from ibmflow.simulation import InstabilityError, Simulation
+
+    sim = Simulation(load_scene(example("taylor_green.yaml"), TGV), 1)
+    sim.fluid.velocity[0][2, 3, 0] = np.nan
+    with pytest.raises(InstabilityError, match=r"state at step 0 holds non-finite values in fluid/u"):
+        sim.step()
+    assert sim._last_good is None and sim.step_count == 0

@@ -131,10 +131,49 @@ def test_restart_from_a_mismatched_checkpoint_is_refused(tmp_path, example, caps
                  "--set", "time.steps=8", "--quiet", "--threads", "1", "--out", str(tmp_path / "b"),
                  "--restart", str(out / "checkpoints")])
     assert code == 2
-    assert "cannot restart" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "cannot restart" in err and "domain.cells: checkpoint [4, 16, 16], scene [4, 16, 32]" in err
     assert main(["run", dry_scene(tmp_path), "--quiet", "--out", str(tmp_path / "c"),
                  "--restart", str(out / "checkpoints")]) == 2
-    assert "disagree" in capsys.readouterr().err
+    assert "written by a different scene: domain.lengths" in capsys.readouterr().err
+    assert not (tmp_path / "c" / "scene.json").exists()  # nothing written before the refusal
+    # a changed parameter: refused, naming it; accepted when asked, with a warning
+    args = [example("square_duct.yaml"), "--set", "domain.cells=[4,16,16]", "--set", "time.steps=6",
+            "--set", "fluid.viscosity=2e-3", "--quiet", "--threads", "1",
+            "--restart", str(out / "checkpoints")]
+    assert main(["run", *args, "--out", str(tmp_path / "d")]) == 2
+    assert "fluid.viscosity: checkpoint 0.001002, scene 0.002" in capsys.readouterr().err
+    assert main(["run", *args, "--out", str(tmp_path / "d"), "--allow-scene-change"]) == 0
+    assert "warning: restarting with a changed scene: fluid.viscosity" in capsys.readouterr().err
+
+
+def test_restart_from_a_file_that_is_no_checkpoint_is_refused(tmp_path, example, capsys):
+    out = tmp_path / "duct"
+    base = [example("square_duct.yaml"), "--set", "domain.cells=[4,16,16]", "--set", "time.steps=4",
+            "--quiet", "--threads", "1"]
+    assert main(["run", *base, "--set", "output.checkpoint={every: 2}", "--out", str(out)]) == 0
+    good = (out / "checkpoints" / ck.checkpoint_name(4)).read_bytes()
+    bad = {"empty.h5": b"", "random.h5": np.random.default_rng(0).bytes(5000),
+           "truncated.h5": good[:3000]}
+    for name, data in bad.items():
+        (tmp_path / name).write_bytes(data)
+    import h5py
+
+    nan = tmp_path / "nan.h5"
+    nan.write_bytes(good)
+    with h5py.File(nan, "r+") as f:
+        u = f["fluid/u"][()]
+        u[1, 2, 3] = np.nan
+        f["fluid/u"][...] = u
+    for name, says in [("empty.h5", "is not a readable checkpoint (0 bytes"),
+                       ("random.h5", "is not a readable checkpoint (5000 bytes"),
+                       ("truncated.h5", "truncated file"), ("missing.h5", "does not exist"),
+                       ("nan.h5", "checkpoint fluid/u holds 1 non-finite values")]:
+        target = tmp_path / f"run_{name}"
+        assert main(["run", *base, "--out", str(target), "--restart", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert f"cannot restart from {tmp_path / name}" in err and says in err, err
+        assert "Traceback" not in err
 
 
 def _interrupt_args(example):

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 EXIT_INVALID = 2
+EXIT_IO = 4  # the outputs could not be written
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
@@ -105,15 +106,30 @@ def cmd_run(args) -> int:
     except FolderInUse as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    except OSError as exc:  # the folder cannot be made or written: under a file, read-only, full
+        what = f"{exc.strerror}: {exc.filename}" if exc.strerror else str(exc)
+        print(f"error: cannot write the run's outputs under {out} ({what}); outputs written "
+              f"before this are intact", file=sys.stderr)
+        return EXIT_IO
 
 
 def _run_locked(args, scene, out: Path) -> int:
     from ibmflow.dem.limits import SubstepLimitError
     from ibmflow.output.atomic import write_json
-    from ibmflow.output.folder import clear, earlier_outputs
+    from ibmflow.output.folder import clear, earlier_outputs, remove_temporaries
     from ibmflow.output.rerun_stream import MissingExtra
     from ibmflow.simulation import InstabilityError, run_scene
 
+    if args.restart is not None:  # before anything in the folder changes
+        from ibmflow.output.checkpoint import check_restart
+
+        try:
+            _, changes = check_restart(args.restart, scene, args.allow_scene_change)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"error: cannot restart from {args.restart}: {exc}", file=sys.stderr)
+            return EXIT_INVALID
+        for c in changes:
+            print(f"warning: restarting with a changed scene: {c}", file=sys.stderr)
     found = earlier_outputs(out, scene) if args.restart is None else []
     if found and not args.overwrite:
         names = ", ".join(p.name + ("/" if p.is_dir() else "") for p in found)
@@ -122,6 +138,7 @@ def _run_locked(args, scene, out: Path) -> int:
               file=sys.stderr)
         return EXIT_INVALID
     clear(found)
+    remove_temporaries(out)
     write_json(out / "scene.json", scene.model_dump(mode="json"))
     progress = args.progress if args.progress is not None else None
     rerun = args.rerun
@@ -219,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--threads", type=int, help="numba and FFT threads (default: all cores)")
     sp.add_argument("--progress", type=int, metavar="N", help="progress line every N steps")
     sp.add_argument("--quiet", action="store_true", help="do not print the summary")
+    sp.add_argument("--allow-scene-change", action="store_true",
+                    help="restart although the scene differs from the checkpoint's beyond "
+                         "time.end/steps, output and averaging (the differences are listed)")
     sp.add_argument("--overwrite", action="store_true",
                     help="clear an earlier run's outputs in --out (refused without it)")
     sp.add_argument("--rerun", metavar="out.rrd|spawn|connect[=ADDR]",

@@ -106,6 +106,7 @@ class Simulation:
         self.failure_checkpoint = None  # path where a guard failure saves the last good state
         self._last_good: dict | None = None
         self.last_cfl = 0.0
+        self._start_rate: float | None = None  # sum max|u_i|/h_i of the field a step starts from
         if self.forcing is not None and scene.time.viscous == "crank_nicolson" \
                 and scene.time.dt == "auto":
             import warnings
@@ -243,7 +244,15 @@ class Simulation:
 
     def step(self) -> None:
         if self._last_good is None and self.guard.keep_last_good:
+            bad = [k for k, v in self._state_views().items() if isinstance(v, np.ndarray)
+                   and v.dtype.kind == "f" and not np.all(np.isfinite(v))]
+            if bad:  # never kept as the state to fall back to
+                raise InstabilityError(f"the state at step {self.step_count} holds non-finite "
+                                       f"values in {', '.join(bad)}")
             self._keep_last_good()  # the state a failure in this step falls back to
+        if self._start_rate is None and self.fluid is not None:
+            speeds = guard_scan(self.fluid.velocity, self.grid.spacing)[0]
+            self._start_rate = sum(s / hi for s, hi in zip(speeds, self.grid.spacing))
         dt = self.choose_dt()
         t0 = _time.perf_counter()
         self._advance(dt)
@@ -319,6 +328,10 @@ class Simulation:
         return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._state_views().items()}
 
     def load_state_dict(self, d: dict) -> None:
+        for k, v in d.items():  # a state that is already broken is no state to continue from
+            if isinstance(v, np.ndarray) and v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+                raise ValueError(f"checkpoint {k} holds {int(np.sum(~np.isfinite(v)))} non-finite "
+                                 f"values")
         parts = {k.partition("/")[0] for k in d if "/" in k} - {"history"}
         mine = {k.partition("/")[0] for k in self._state_views() if "/" in k} - {"history"}
         if parts != mine:
@@ -358,6 +371,7 @@ class Simulation:
         self.step_count, self.time = int(d["step"]), float(d["time"])
         self.dt, self.steady_rate = float(d["dt"]), float(d["steady_rate"])
         self.last_cfl = float(d.get("last_cfl", 0.0))
+        self._start_rate = None
         if "rng/state" in d:
             import json
 
@@ -407,7 +421,11 @@ class Simulation:
             self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())
         h = self.grid.spacing
         rate = sum(s / hi for s, hi in zip(speeds, h))
-        cfl = self.dt * rate
+        # the CFL number of the step's start field too: an implicit step at a far too large dt
+        # damps the field it leaves, so the end field alone would pass it
+        start = self._start_rate if self._start_rate is not None else rate
+        self._start_rate = rate  # the end of this step is the start of the next
+        cfl = self.dt * max(rate, start)
         limit = self.guard.cfl if self.guard.cfl is not None else RK3_IMAG_BOUND
         if cfl > limit:
             self._fail("CFL", f"advective CFL number {cfl:.3g} exceeds the limit {limit:.3f}",

@@ -45,15 +45,30 @@ def write_checkpoint(path: str | Path, state: dict[str, Any], meta: dict[str, An
     return path
 
 
+def _open(path: Path):
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        size = path.stat().st_size if path.exists() else 0
+        raise ValueError(f"{path} is not a readable checkpoint ({size} bytes; HDF5 says: "
+                         f"{str(exc).split('(', 1)[-1].rstrip(')')}): empty, cut short or not "
+                         f"HDF5; give an earlier checkpoint") from None
+    if f.attrs.get("format") != FORMAT:
+        fmt = f.attrs.get("format")
+        f.close()
+        raise ValueError(f"{path} is not an ibmflow checkpoint (format {fmt!r})")
+    return f
+
+
 def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """Return (state, meta) of a checkpoint; 0-d datasets come back as numpy scalars."""
     import h5py
 
     path = resolve_checkpoint(path)
     state: dict[str, Any] = {}
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != FORMAT:
-            raise ValueError(f"{path} is not an ibmflow checkpoint (format {f.attrs.get('format')!r})")
+    with _open(path) as f:
         meta = dict(f.attrs)
 
         def visit(name, obj):
@@ -65,6 +80,45 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
 
         f.visititems(visit)
     return state, meta
+
+
+# what a restart may change: when to stop, what to write, how to average (not the physics)
+RESTART_MAY_CHANGE = ("name", "description", "output", "averaging", "time.end", "time.steps",
+                      "time.steady_tolerance")
+
+
+def scene_differences(stored: Any, current: Any, where: str = "") -> list[str]:
+    """Dotted paths where two normalised scenes differ, with both values."""
+    if where in RESTART_MAY_CHANGE:
+        return []
+    if isinstance(stored, dict) and isinstance(current, dict):
+        out = []
+        for k in list(stored) + [k for k in current if k not in stored]:
+            out += scene_differences(stored.get(k), current.get(k), f"{where}.{k}" if where else k)
+        return out
+    if stored != current:
+        def short(v):
+            t = json.dumps(v)
+            return t if len(t) <= 60 else t[:57] + "..."
+        return [f"{where}: checkpoint {short(stored)}, scene {short(current)}"]
+    return []
+
+
+def check_restart(path: str | Path, scene, allow_changes: bool = False) -> tuple[Path, list[str]]:
+    """The checkpoint a restart reads, and the scene changes it accepts; refuses a file that is
+    no checkpoint and, unless ``allow_changes``, one written by a different scene."""
+    path = resolve_checkpoint(path)
+    with _open(path) as f:
+        stored = f.attrs.get("scene")
+    diffs = []
+    if stored is not None:
+        diffs = scene_differences(json.loads(stored), json.loads(json.dumps(
+            scene.model_dump(mode="json"))))
+    if diffs and not allow_changes:
+        listed = "; ".join(diffs[:8]) + (f"; and {len(diffs) - 8} more" if len(diffs) > 8 else "")
+        raise ValueError(f"it was written by a different scene: {listed} (give "
+                         f"--allow-scene-change to continue with the new values)")
+    return path, diffs
 
 
 def list_checkpoints(folder: str | Path) -> list[tuple[int, Path]]:

@@ -67,3 +67,14 @@ def clear(paths: list[Path]) -> None:
             shutil.rmtree(p)
         else:
             p.unlink(missing_ok=True)
+
+
+def remove_temporaries(folder: Path) -> list[Path]:
+    """Temporary files of atomic writes (``.<name>.<random>.tmp``) a killed run left in the run
+    folder and its sub-folders; the caller holds the folder's lock, so no run is writing them."""
+    gone = []
+    for p in list(folder.glob(".*.tmp")) + list(folder.glob("*/.*.tmp")):
+        if p.is_file():
+            p.unlink(missing_ok=True)
+            gone.append(p)
+    return gone
