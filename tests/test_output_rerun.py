@@ -59,3 +59,27 @@ def test_dry_dem_recording_as_ellipsoids(tmp_path):
     assert not [e for e in steps if e.startswith("/slices")]
     assert "/diagnostics/kinetic_energy" not in steps
 
+
+
+def test_no_viewer_to_connect_to_costs_a_warning_not_the_results(tmp_path, example, capsys):
+    """--rerun connect=ADDR with nothing listening there: the run warns at once, goes on without
+    the stream, exits 0 and writes its summary and time series."""
+    pytest.importorskip("rerun")
+    import socket
+    import time
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    code = main(["run", example("taylor_green.yaml"), "--set", "domain.cells=[16,16,2]",
+                 "--set", "time.steps=6", "--set", "output.diagnostics={every: 2}", "--quiet",
+                 "--threads", "1", "--out", str(out),
+                 "--rerun", f"connect=rerun+http://127.0.0.1:{port}/proxy"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert f"warning: Rerun stream to rerun+http://127.0.0.1:{port}/proxy failed" in err
+    assert (out / "summary.json").exists()
+    assert len((out / "timeseries.csv").read_text().splitlines()) == 1 + 4  # steps 0, 2, 4, 6
+    assert time.monotonic() - t0 < 30  # no endless wait for a viewer

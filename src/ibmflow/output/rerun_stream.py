@@ -4,13 +4,17 @@ Entities: ``domain`` (static box), ``particles`` (points or ellipsoids with thei
 by speed), ``slices/<field>_<axis><percent>`` (a colour-mapped image of a plane of a field),
 ``diagnostics/<name>`` (scalar time series). Timelines: ``step`` (sequence) and ``sim_time``
 (duration, in seconds; Rerun keeps nanoseconds). A ``.rrd`` file is recorded under a temporary
-name and renamed when the run ends, so the file is either complete or absent.
+name and renamed when the run ends, so the file is either complete or absent. A viewer that
+cannot be reached, or a stream that fails, costs a warning and the stream, never the run or its
+other outputs.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +24,7 @@ from ibmflow.output.particles import particle_state
 from ibmflow.output.slices import field_plane, plane_image
 
 DEFAULT_CONNECT = "rerun+http://127.0.0.1:9876/proxy"
+FLUSH_SECONDS = 5.0
 
 
 class MissingExtra(ImportError):
@@ -36,6 +41,20 @@ def parse_target(target: str) -> tuple[str, str | None]:
     return "file", target
 
 
+def _unreachable(url: str) -> str:
+    """Why no viewer answers at ``url`` (empty: one does), from one TCP connect of 1 s."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.replace("rerun+", "", 1))
+    try:
+        socket.create_connection((parts.hostname or "127.0.0.1", parts.port or 9876),
+                                 timeout=1.0).close()
+    except OSError as exc:
+        return f"no viewer answers there: {exc.strerror or exc}"
+    return ""
+
+
 class RerunStream:
     def __init__(self, sim, cfg, target: str, out_dir: Path | None, cache, recording_id: str):
         try:
@@ -49,11 +68,18 @@ class RerunStream:
         self.cache = cache
         self.rec = rr.RecordingStream("ibmflow", recording_id=recording_id)
         kind, arg = parse_target(target)
+        self.kind = kind
+        self.failed = False
         self.final_path: Path | None = None
         self.tmp_path: Path | None = None
         if kind == "spawn":
             self.rec.spawn()
         elif kind == "connect":
+            reason = _unreachable(arg)
+            if reason:
+                self._give_up(f"to {arg}", RuntimeError(reason))
+                self.last_step = -1
+                return
             self.rec.connect_grpc(arg)
         else:
             p = Path(arg)
@@ -74,9 +100,21 @@ class RerunStream:
         for name in self.cfg.scalars:
             rec.log(f"diagnostics/{name}", rr.SeriesLines(names=name), static=True)
 
+    def _give_up(self, what: str, exc: Exception) -> None:
+        msg = f"Rerun stream {what} failed ({exc}); the run goes on without it"
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+        print(f"warning: {msg}", file=sys.stderr)
+        self.failed = True
+
     def __call__(self, sim) -> None:
-        if sim.step_count == self.last_step:
+        if sim.step_count == self.last_step or self.failed:
             return
+        try:
+            self._log(sim)
+        except Exception as exc:  # a viewer or sink failure is not the run's
+            self._give_up("logging", exc)
+
+    def _log(self, sim) -> None:
         rr, rec = self.rr, self.rec
         rec.set_time("step", sequence=sim.step_count)
         rec.set_time("sim_time", duration=sim.time)
@@ -104,7 +142,14 @@ class RerunStream:
     def close(self, sim, ok: bool) -> None:
         if ok:
             self(sim)
-        self.rec.flush()
-        self.rec.disconnect()
+        if self.failed and self.kind == "connect" and self.tmp_path is None:
+            return
+        try:
+            # a viewer that never answered gets FLUSH_SECONDS, not the sdk's endless wait
+            self.rec.flush(timeout_sec=FLUSH_SECONDS if self.kind == "connect" else 1e38)
+            self.rec.disconnect()
+        except Exception as exc:
+            if not self.failed:
+                self._give_up("closing", exc)
         if self.tmp_path is not None and self.tmp_path.exists():
             os.replace(self.tmp_path, self.final_path)
