@@ -178,3 +178,47 @@ def test_compare_bad_metric_is_an_input_error(tmp_path):
     assert proc.returncode == 2
     assert "--metric expects a dotted path" in proc.stderr
     assert not (tmp_path / "c" / "runs").exists()  # nothing ran
+
+
+def test_an_interrupted_compare_stops_its_runs_and_writes_the_table_so_far(tmp_path):
+    """SIGINT to compare while its first of three runs goes: that run saves a checkpoint and is
+    reported interrupted (with its --restart), the others are cancelled unstarted, compare.csv
+    holds all three rows, and compare exits 130."""
+    import signal
+    import time
+
+    out = tmp_path / "cmp"
+    cmd = [sys.executable, "-m", "ibmflow", "compare", str(EXAMPLES / "square_duct.yaml"),
+           "--set", "domain.cells=[4,16,16]", "--set", "time.steady_tolerance=null",
+           "--set", "time.steps=200000", "--vary", "fluid.density=998,999,1000", "--out", str(out),
+           "--threads", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    start = time.monotonic()
+    while not (out / "runs" / "run_000" / "scene.json").exists() and time.monotonic() - start < 60:
+        time.sleep(0.05)
+    time.sleep(1.5)  # into its stepping
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=90)
+    assert proc.returncode == 130, stderr
+    assert "compare: interrupted: 0 of 3 runs finished" in stdout
+    rows = list(csv.DictReader(open(out / "compare.csv")))
+    assert [r["status"] for r in rows] == ["interrupted", "cancelled", "cancelled"]
+    summary = json.loads((out / "runs" / "run_000" / "summary.json").read_text())
+    assert summary["stop_reason"] == "interrupted (SIGINT)"
+    assert Path(summary["checkpoint"]).exists() and "--restart" in stdout
+    assert not (out / "runs" / "run_001").exists()  # never started
+
+
+def test_a_run_killed_by_a_signal_is_reported_by_it(tmp_path, monkeypatch):
+    import subprocess as sp
+
+    from ibmflow import compare as cmp
+
+    real = sp.Popen
+
+    def suicide(cmd, **kw):  # a child that dies of SIGKILL at once
+        return real([sys.executable, "-c", "import os, signal; os.kill(os.getpid(), 9)"], **kw)
+
+    monkeypatch.setattr(cmp.subprocess, "Popen", suicide)
+    run = cmp._execute(Run(0, {}, tmp_path / "r"), "scene.yaml", [], 1, None)
+    assert run.status == "killed" and run.message == "killed by SIGKILL"

@@ -193,7 +193,7 @@ def cmd_plot(args) -> int:
 
 def cmd_compare(args) -> int:
     """Exit 0 when every run finished (with or without a reference), 1 when any did not, 2 for
-    bad input (nothing runs)."""
+    bad input (nothing runs), 130 when interrupted (the table so far is written)."""
     from ibmflow.compare import CompareError, compare
     from ibmflow.config.loader import ConfigError
 
@@ -207,6 +207,8 @@ def cmd_compare(args) -> int:
     except ConfigError as exc:
         print(exc.format(), file=sys.stderr)
         return EXIT_INVALID
+    if any(r.status in ("interrupted", "cancelled") for r in runs):
+        return EXIT_INTERRUPTED
     return 0 if all(r.status == "ok" for r in runs) else 1
 
 
@@ -251,7 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
                                          "of error against run time",
                         epilog="exit status: 0 when every run finished (with or without a reference "
                                "to plot), 1 when any run failed, went unstable or timed out, 2 for "
-                               "bad input (nothing runs)")
+                               "bad input (nothing runs), 130 when Ctrl-C or SIGTERM stopped it (runs "
+                               "in progress save a checkpoint; the table so far is written)")
     scene_args(sp)
     sp.add_argument("--vary", action="append", metavar="KEY=V1,V2,...", required=True,
                     help="a config key and its values (repeatable; runs are the product)")

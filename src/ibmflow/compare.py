@@ -17,10 +17,13 @@ import itertools
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -157,7 +160,38 @@ def _threads_per_job(jobs: int, threads: int | None) -> int:
     return max(1, (os.cpu_count() or 1) // jobs)
 
 
-def _execute(run: Run, scene: str, sets: list[str], threads: int, timeout: float | None) -> Run:
+STOP_GRACE = 30.0  # seconds a child has to save its state after SIGINT before it is killed
+
+
+def _wait(proc, timeout: float | None, stop) -> str:
+    """Wait for ``proc``: '' when it ended, 'timeout', or 'stopped' (``stop`` was set: the child
+    got SIGINT, so it saves a checkpoint, and SIGKILL if it outlasts STOP_GRACE)."""
+    end = None if timeout is None else time.monotonic() + timeout
+    while True:
+        try:
+            proc.wait(timeout=0.2)
+            return ""
+        except subprocess.TimeoutExpired:
+            pass
+        if stop is not None and stop.is_set():
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=STOP_GRACE)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            return "stopped"
+        if end is not None and time.monotonic() > end:
+            proc.kill()
+            proc.wait()
+            return "timeout"
+
+
+def _execute(run: Run, scene: str, sets: list[str], threads: int, timeout: float | None,
+             stop=None) -> Run:
+    if stop is not None and stop.is_set():
+        run.status, run.message = "cancelled", "not started: the compare was interrupted"
+        return run
     run.folder.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "ibmflow", "run", scene, "--out", str(run.folder), "--quiet",
            "--progress", "0", "--threads", str(threads)]
@@ -167,23 +201,48 @@ def _execute(run: Run, scene: str, sets: list[str], threads: int, timeout: float
     with open(run.folder / "log.txt", "w") as log:
         log.write(" ".join(cmd) + "\n")
         log.flush()
-        try:
-            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, timeout=timeout)
-            run.rc = proc.returncode
-        except subprocess.TimeoutExpired:
-            run.rc = None
-            run.status = "timeout"
-            run.message = f"no result within {timeout:g} s"
-            return run
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        how = _wait(proc, timeout, stop)
+        run.rc = proc.returncode
+    if how == "timeout":
+        run.status = "timeout"
+        run.message = f"no result within {timeout:g} s (killed)"
+        return run
     summary = run.folder / "summary.json"
     if run.rc == 0 and summary.exists():
         run.summary = json.loads(summary.read_text())
         run.status = "ok"
+    elif run.rc == 130:
+        run.status = "interrupted"
+        if summary.exists():
+            run.summary = json.loads(summary.read_text())
+            run.message = (f"stopped at step {run.summary.get('steps')}; continue it with "
+                           f"--restart {run.summary.get('checkpoint')}")
+        else:
+            run.message = "stopped before its first step"
+    elif run.rc is not None and run.rc < 0:
+        run.status = "killed"
+        run.message = f"killed by {signal.Signals(-run.rc).name}"
     else:
         run.status = {2: "invalid", 3: "unstable"}.get(run.rc, "failed")
         lines = (run.folder / "log.txt").read_text().strip().splitlines()
         run.message = lines[-1] if len(lines) > 1 else f"exit status {run.rc}"
     return run
+
+
+@contextmanager
+def _stop_on_signals(stop):
+    """SIGINT and SIGTERM set ``stop``: runs not started are cancelled, running ones are asked
+    to save their state and end."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _resolution(run: Run, key: str) -> float:
@@ -340,8 +399,10 @@ def compare(scene: str, vary: list[str], out: str | Path, sets: list[str] = (), 
     nthreads = _threads_per_job(jobs, threads)
     echo(f"compare: {len(runs)} runs, {jobs} at a time, {nthreads} thread(s) each")
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_execute, r, scene, list(sets), nthreads, timeout) for r in runs]
+    stop = threading.Event()
+    with _stop_on_signals(stop), ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_execute, r, scene, list(sets), nthreads, timeout, stop)
+                   for r in runs]
         for f in futures:
             r = f.result()
             desc = ", ".join(f"{k}={v}" for k, v in r.values.items())
@@ -357,6 +418,10 @@ def compare(scene: str, vary: list[str], out: str | Path, sets: list[str] = (), 
                 echo(f"  [{r.index + 1}/{len(runs)}] {desc}: {r.status}: {r.message}")
     lines = group_lines(runs, axes, res_key)
     write_table(out, runs, axes, lines, res_key, metrics)
+    if stop.is_set():
+        done = sum(r.status == "ok" for r in runs)
+        echo(f"compare: interrupted: {done} of {len(runs)} runs finished; the table so far is in "
+             f"{out / 'compare.csv'}")
     reason = no_plot_reason(runs, lines)
     png = plot(out, lines, Path(scene).stem) if reason is None else None
     if png is None:
