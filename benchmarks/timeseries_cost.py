@@ -64,16 +64,17 @@ def _time(writer, sim, n) -> list[float]:
         times.append(time.perf_counter() - t0)
     t0 = time.perf_counter()
     writer.close(sim, True)
-    times[-1] += time.perf_counter() - t0
-    return times
+    return times, time.perf_counter() - t0
 
 
-def _report(label, times, path) -> None:
+def _report(label, timed, path) -> None:
+    times, closing = timed
     k = min(1000, len(times) // 2)
     first, last = sum(times[:k]) / k, sum(times[-k:]) / k
     print(f"{label}: {len(times)} records, file {path.stat().st_size / 1e6:.2f} MB: first {k} "
           f"{first * 1e6:.1f} us/record, last {k} {last * 1e6:.1f} us/record, ratio "
-          f"{last / first:.2f}, total {sum(times):.2f} s")
+          f"{last / first:.2f}, total {sum(times):.2f} s, closing (last block, XDMF) "
+          f"{closing:.3f} s")
 
 
 def main() -> None:
