@@ -246,3 +246,7 @@ def test_galilean_drag_in_a_frame_moving_with_the_flow(kind):
     moving = _duct_frame(kind, 2.008, 1.908, 0.0, 0.0)
     assert lab["drag"] == pytest.approx(moving["drag"], rel=0.01), (lab["drag"], moving["drag"])
     assert lab["drag"] > 0  # the slow sphere is pushed along the flow
+    # the reference's flow figures are relative to the walls, so the frame does not show in them
+    for key in ("u_max", "u_bulk", "reynolds_max", "reynolds_bulk"):
+        assert moving[key] == pytest.approx(lab[key], rel=1e-12), key
+    assert moving["velocity_along_flow"] == pytest.approx(lab["velocity_along_flow"], rel=1e-9)
