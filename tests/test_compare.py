@@ -222,3 +222,35 @@ def test_a_run_killed_by_a_signal_is_reported_by_it(tmp_path, monkeypatch):
     monkeypatch.setattr(cmp.subprocess, "Popen", suicide)
     run = cmp._execute(Run(0, {}, tmp_path / "r"), "scene.yaml", [], 1, None)
     assert run.status == "killed" and run.message == "killed by SIGKILL"
+
+
+def test_the_compare_plot_labels_each_point_with_its_resolution():
+    plt = pytest.importorskip("matplotlib.pyplot")
+    from ibmflow.compare import figure, group_lines
+
+    def run(i, kind, cells, error, cpd=None):
+        ref = {"kind": "zick_homsy", "error": error,
+               **({} if cpd is None else {"cells_per_diameter": cpd})}
+        return Run(i, {"forcing.kind": kind, "domain.cells": cells}, Path("."), status="ok",
+                   summary={"wall_time_s": 1.0 + i, "diagnostics": {"reference": ref}})
+
+    axes = [("forcing.kind", ["a", "b"]), ("domain.cells", ["16", "[32, 32, 32]", "64"])]
+    runs = [run(0, "a", "16", 0.1), run(1, "a", "[32, 32, 32]", 0.03), run(2, "a", "64", 0.01),
+            run(3, "b", "16", 0.2, cpd=4.0), run(4, "b", "[32, 32, 32]", 0.05, cpd=8.0),
+            Run(5, {"forcing.kind": "b", "domain.cells": "64"}, Path("."), status="failed")]
+    lines = group_lines(runs, axes, "domain.cells")
+    fig = figure(lines, "zick_homsy", "domain.cells", plt)
+    (ax,) = fig.axes
+    labels = {(t.get_text(), t.xy) for t in ax.texts}
+    assert labels == {("16", (1.0, 0.1)), ("[32,32,32]", (2.0, 0.03)), ("64", (3.0, 0.01)),
+                      ("16 (D/h 4)", (4.0, 0.2)), ("[32,32,32] (D/h 8)", (5.0, 0.05))}
+    # each label has its line's colour; the title says what the labels are
+    colours = {line.get_label().split(" ")[0]: line.get_color() for line in ax.get_lines()}
+    for t in ax.texts:
+        assert t.get_color() == colours["b" if "D/h" in t.get_text() else "a"]
+    assert "points labelled with domain.cells" in ax.get_title()
+    plt.close(fig)
+    # without a resolution key there is nothing to label
+    fig = figure([("runs", runs[:1], math.nan)], "t", None, plt)
+    assert len(fig.axes[0].texts) == 0
+    plt.close(fig)

@@ -4,6 +4,7 @@ with the shape it states; cell-centred fluid fields, particles as points."""
 import xml.etree.ElementTree as ET
 
 import h5py
+import pytest
 import numpy as np
 from output_scenes import PARTICLE_SCENE, dry_scene
 
@@ -95,3 +96,33 @@ def test_dry_dem_snapshots_are_particles_only(tmp_path):
         assert [g.get("Name") for g in step.findall("Grid")] == ["particles"]
         assert step.find("Grid/Topology").get("NumberOfElements") == "40"
     assert check_datasets(xdmf) == 3 * 4
+
+
+def test_snapshots_carry_dimension_scales(tmp_path, example):
+    """x, y, z (cell centres, m) are attached to the fluid datasets as dimension scales, in the
+    stored (z, y, x) order, so xarray opens a snapshot with coordinates."""
+    out = tmp_path / "run"
+    assert main(["run", example("taylor_green.yaml"), "--set", "domain.cells=[8,6,4]",
+                 "--set", "domain.lengths=[2.0,2.0,4.0]", "--set", "time.steps=2", "--quiet",
+                 "--threads", "1", "--set", "output.hdf5={every: 1}", "--out", str(out)]) == 0
+    snap = out / "snapshots" / "snap_000000002.h5"
+    with h5py.File(snap, "r") as f:
+        for name, dims in (("velocity", ("z", "y", "x", "component")), ("pressure", ("z", "y", "x"))):
+            d = f[name]
+            assert tuple(dim.label for dim in d.dims) == dims
+            for i, dim in enumerate(d.dims):
+                assert len(dim) == 1 and dim[0].name == f"/{dims[i]}"
+        for ax, n, L in (("x", 8, 2.0), ("y", 6, 2.0), ("z", 4, 4.0)):
+            assert f[ax].attrs["units"] == "m"
+            assert np.allclose(f[ax][...], (np.arange(n) + 0.5) * L / n)
+        assert f["pressure"].shape == (4, 6, 8)  # the stored layout is unchanged
+    assert check_datasets(out / "snapshots" / "snapshots.xdmf") == 3 * 2  # the sidecar still reads
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    with xr.open_dataset(snap, engine="h5netcdf") as ds:
+        assert ds["pressure"].dims == ("z", "y", "x")
+        assert ds["velocity"].dims == ("z", "y", "x", "component")
+        assert np.allclose(ds["x"].values, (np.arange(8) + 0.5) * 0.25)
+        assert ds["x"].attrs["units"] == "m" and ds["pressure"].attrs["units"] == "Pa"
+        with h5py.File(snap, "r") as f:
+            assert np.array_equal(ds["pressure"].values, f["pressure"][...])

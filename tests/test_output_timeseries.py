@@ -38,3 +38,15 @@ def test_a_torn_last_line_is_no_record_and_a_restart_drops_it(tmp_path):
     text = path.read_text()
     assert text.endswith("\n") and text.count("\n") == 4  # header, 1, 2, 3
     assert [r[0] for r in read_timeseries(path)[1]] == [1, 2, 3]
+
+
+def test_every_scalar_has_a_function_and_a_unit():
+    from typing import get_args
+
+    from ibmflow.config.output import DEFAULT_SCALARS, DRY_DEFAULT_SCALARS, Scalar
+    from ibmflow.output.scalars import SCALARS, UNITS, label
+
+    names = set(get_args(Scalar))
+    assert names == set(SCALARS) and names <= set(UNITS)
+    assert set(DEFAULT_SCALARS) | set(DRY_DEFAULT_SCALARS) <= names
+    assert label("kinetic_energy") == "kinetic_energy (m^2/s^2)"

@@ -20,13 +20,22 @@ def _load(args):
 
 
 def cmd_validate(args) -> int:
-    from ibmflow.config.loader import ConfigError
+    import warnings
 
-    try:
-        scene = _load(args)
-    except ConfigError as exc:
-        print(exc.format(), file=sys.stderr)
-        return EXIT_INVALID
+    from ibmflow.config.loader import ConfigError, SceneWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SceneWarning)
+        try:
+            scene = _load(args)
+        except ConfigError as exc:
+            print(exc.format(), file=sys.stderr)
+            return EXIT_INVALID
+    for w in caught:
+        if issubclass(w.category, SceneWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     n = scene.domain.n
     print(f"{args.file}: valid (scene '{scene.name}', grid {n[0]}x{n[1]}x{n[2]})")
     return 0
@@ -115,6 +124,7 @@ def cmd_run(args) -> int:
 
 def _run_locked(args, scene, out: Path) -> int:
     from ibmflow.dem.limits import SubstepLimitError
+    from ibmflow.registry import PluginError
     from ibmflow.output.atomic import write_json
     from ibmflow.output.folder import clear, earlier_outputs, remove_temporaries
     from ibmflow.output.rerun_stream import MissingExtra
@@ -150,7 +160,7 @@ def _run_locked(args, scene, out: Path) -> int:
     except InstabilityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
-    except (MissingExtra, SubstepLimitError) as exc:
+    except (MissingExtra, SubstepLimitError, PluginError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     except (FileNotFoundError, ValueError) as exc:
@@ -212,6 +222,17 @@ def cmd_compare(args) -> int:
     return 0 if all(r.status == "ok" for r in runs) else 1
 
 
+def _positive_int(text: str) -> int:
+    """A whole number >= 1 (--threads)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ibmflow", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -235,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("run", help="run a scene and write DIR/summary.json")
     scene_args(sp)
     sp.add_argument("--out", help="output folder (default runs/<scene name>)")
-    sp.add_argument("--threads", type=int, help="numba and FFT threads (default: all cores)")
+    sp.add_argument("--threads", type=_positive_int, help="numba and FFT threads (default: all cores)")
     sp.add_argument("--progress", type=int, metavar="N", help="progress line every N steps")
     sp.add_argument("--quiet", action="store_true", help="do not print the summary")
     sp.add_argument("--allow-scene-change", action="store_true",
@@ -260,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a config key and its values (repeatable; runs are the product)")
     sp.add_argument("--out", required=True, help="output folder (compare.csv, compare.json, compare.png, runs/)")
     sp.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process")
-    sp.add_argument("--threads", type=int, help="threads per run (default: cores / jobs)")
+    sp.add_argument("--threads", type=_positive_int, help="threads per run (default: cores / jobs)")
     sp.add_argument("--order-key", help="the --vary key that is the resolution (default: the last numeric one)")
     sp.add_argument("--timeout", type=float, help="seconds allowed per run")
     sp.add_argument("--metric", action="append", metavar="KEY",
@@ -275,9 +296,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings as a user reads them: ``warning: ...``, without the source line."""
+    return f"warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    shown = warnings.formatwarning
+    warnings.formatwarning = _format_warning
+    try:
+        return args.func(args)
+    finally:
+        warnings.formatwarning = shown
 
 
 if __name__ == "__main__":

@@ -351,10 +351,48 @@ def no_plot_reason(runs: list[Run], lines) -> str | None:
             f"(summary.diagnostics.reference.error), so there is nothing to plot")
 
 
-def plot(out: Path, lines, title: str) -> Path | None:
-    series = [(label, _points(rs), order) for label, rs, order in lines]
-    series = [s for s in series if s[1]]
+def resolution_label(run: Run, key: str | None) -> str:
+    """What a point of the plot is labelled with: the value of the resolution key (cells per
+    diameter too where the reference reports it)."""
+    if key is None:
+        return ""
+    text = str(run.values.get(key, "")).replace(" ", "")
+    cpd = run.reference.get("cells_per_diameter")
+    if isinstance(cpd, (int, float)) and not isinstance(cpd, bool):
+        text += f" (D/h {cpd:.3g})"
+    return text
+
+
+def figure(lines, title: str, res_key: str | None, plt):
+    """Error against run time, one line per value of the other keys, each point labelled with
+    its resolution; None when no line has a point."""
+    series = []
+    for label, rs, order in lines:
+        done = [r for r in rs if _points([r])]
+        if done:
+            series.append((label, done, order))
     if not series:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for label, rs, order in series:
+        lab = label + (f" (order {order:.2f})" if math.isfinite(order) else "")
+        (line,) = ax.loglog([r.run_time for r in rs], [r.error for r in rs], "o-", label=lab)
+        for r in rs:
+            text = resolution_label(r, res_key)
+            if text:
+                ax.annotate(text, (r.run_time, r.error), xytext=(4, 4),
+                            textcoords="offset points", fontsize=7, color=line.get_color())
+    ax.set_xlabel("run time [s] (stepping, first step excluded)")
+    ax.set_ylabel("relative error against the reference")
+    ax.set_title(title + (f"\npoints labelled with {res_key}" if res_key else ""), fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(fontsize=8)
+    return fig
+
+
+def plot(out: Path, lines, title: str, res_key: str | None = None) -> Path | None:
+    if not any(_points(rs) for _, rs, _ in lines):
         return None
     try:
         import matplotlib
@@ -363,16 +401,7 @@ def plot(out: Path, lines, title: str) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    for label, pts, order in series:
-        lab = label + (f" (order {order:.2f})" if math.isfinite(order) else "")
-        ax.loglog([p[0] for p in pts], [p[1] for p in pts], "o-", label=lab)
-    ax.set_xlabel("run time [s] (stepping, first step excluded)")
-    ax.set_ylabel("relative error against the reference")
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    if ax.get_legend_handles_labels()[1]:
-        ax.legend(fontsize=8)
+    fig = figure(lines, title, res_key, plt)
     with atomic_path(out / "compare.png") as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -423,7 +452,7 @@ def compare(scene: str, vary: list[str], out: str | Path, sets: list[str] = (), 
         echo(f"compare: interrupted: {done} of {len(runs)} runs finished; the table so far is in "
              f"{out / 'compare.csv'}")
     reason = no_plot_reason(runs, lines)
-    png = plot(out, lines, Path(scene).stem) if reason is None else None
+    png = plot(out, lines, Path(scene).stem, res_key) if reason is None else None
     if png is None:
         (out / "compare.png").unlink(missing_ok=True)  # not left over from an earlier compare
     echo(f"compare: done in {time.perf_counter() - t0:.1f} s; table {out / 'compare.csv'}"

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any, Callable
 
-__all__ = ["Registry", "Entry", "REGISTRIES", "get_registry", "refresh_all"]
+__all__ = ["Registry", "Entry", "REGISTRIES", "get_registry", "refresh_all", "PluginError",
+           "plugin_call"]
 
 DISABLE_ENV = "IBMFLOW_DISABLE_PLUGIN_AUTOLOAD"
 
@@ -27,6 +28,31 @@ class Entry:
     name: str
     obj: Any
     origin: str  # "built-in" or "plugin <dist> (<module:attr>)"
+    package: str = ""  # the distribution a plugin comes from ("" for a built-in)
+
+    @property
+    def is_plugin(self) -> bool:
+        return bool(self.package)
+
+
+class PluginError(ValueError):
+    """A plugin's code raised (or did not compile): ``plugin X from package Y failed in WHAT``."""
+
+    def __init__(self, entry: Entry, what: str, error: BaseException | str):
+        self.kind, self.package, self.what = entry.name, entry.package, what
+        detail = error if isinstance(error, str) else _describe(error)
+        super().__init__(f"plugin {entry.name} from package {entry.package} failed in {what}: "
+                         f"{detail}")
+
+
+def _describe(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    for noise in ("Failed in nopython mode pipeline (step: nopython frontend)",
+                  "Failed in nopython mode pipeline (step: native lowering)"):
+        text = text.replace(noise, "").strip()
+    if len(text) > 400:
+        text = text[:400] + " ..."
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 class Registry:
@@ -88,7 +114,7 @@ class Registry:
                 )
                 continue
             obj.kind = ep.name
-            loaded[ep.name] = Entry(ep.name, obj, f"plugin {dist} ({ep.value})")
+            loaded[ep.name] = Entry(ep.name, obj, f"plugin {dist} ({ep.value})", dist)
         return loaded
 
     def names(self) -> list[str]:
@@ -143,6 +169,18 @@ REGISTRIES: dict[str, Registry] = {
     "initial": Registry("initial"),
     "reference": Registry("reference"),
 }
+
+
+def plugin_call(registry: str, kind: str, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)``; when ``kind`` is a plugin and ``fn`` raises, a ``PluginError`` naming the
+    plugin, its package and ``what`` failed (a built-in's exception passes through)."""
+    entry = REGISTRIES[registry].entries().get(kind)
+    if entry is None or not entry.is_plugin:
+        return fn(*args)
+    try:
+        return fn(*args)
+    except Exception as exc:
+        raise PluginError(entry, what, exc) from exc
 
 
 def get_registry(name: str) -> Registry:

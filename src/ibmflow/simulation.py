@@ -43,6 +43,11 @@ def set_threads(threads: int | None) -> int:
     """Set numba's thread count (and the FFT worker count that follows it); return it."""
     import numba
 
+    import numbers
+
+    if threads is not None and (isinstance(threads, bool)
+                                or not isinstance(threads, numbers.Integral) or threads < 1):
+        raise ValueError(f"threads must be a whole number >= 1 (or None: all cores), got {threads!r}")
     n = numba.config.NUMBA_NUM_THREADS if threads is None else int(threads)
     n = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
     numba.set_num_threads(n)
@@ -107,13 +112,20 @@ class Simulation:
         self._last_good: dict | None = None
         self.last_cfl = 0.0
         self._start_rate: float | None = None  # sum max|u_i|/h_i of the field a step starts from
-        if self.forcing is not None and scene.time.viscous == "crank_nicolson" \
-                and scene.time.dt == "auto":
-            import warnings
+        self._held_viscous = scene.time.viscous == "explicit"  # dt: auto within that limit
+        self.dt_limit = ""  # what set the last dt
+        self.dt_limits: dict[str, int] = {}  # and how many steps each limit set
+        if self.forcing is not None and scene.time.viscous == "crank_nicolson":
+            from ibmflow.forcing.base import large_dt_refusal
 
-            warnings.warn(f"time.viscous: crank_nicolson with particles: dt is held to the explicit "
-                          f"viscous limit ({scene.time.cfl:g} x {self._viscous_limit:.4g} s), the "
-                          f"largest at which the forcing stays accurate", stacklevel=2)
+            why = large_dt_refusal(scene)
+            self._held_viscous = bool(why)
+            if why and scene.time.dt == "auto":
+                import warnings
+
+                warnings.warn(f"time.viscous: crank_nicolson with particles: dt is held to the "
+                              f"explicit viscous limit ({scene.time.cfl:g} x "
+                              f"{self._viscous_limit:.4g} s): {why}", stacklevel=2)
 
     # --- assembly: only the stages the scene needs ----------------------------------------------
     def _build_fluid(self, scene: BaseScene) -> None:
@@ -194,32 +206,35 @@ class Simulation:
     def choose_dt(self) -> float:
         t = self.scene.time
         if t.dt != "auto":
-            dt = float(t.dt)
+            dt, why = float(t.dt), "time.dt"
         elif self.fluid is None:
-            dt = float(t.dt_max)  # a dry DEM run sub-steps each outer step by the contact time
+            # a dry DEM run sub-steps each outer step by the contact time
+            dt, why = float(t.dt_max), "time.dt_max"
         else:
             speeds = self.fluid.max_speeds()
             h = self.grid.spacing
             rate = sum(max(s, self._velocity_scale) / hi for s, hi in zip(speeds, h))
             if not math.isfinite(rate):
                 self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())
-            dt = t.cfl * RK3_IMAG_BOUND / rate if rate > 0 else math.inf
-            if t.viscous == "explicit" or self.forcing is not None:
-                # with particles Crank–Nicolson is held to the explicit limit as well: the
-                # forcing is not part of its implicit solve (Simulation warns at set-up)
-                dt = min(dt, t.cfl * self._viscous_limit)
-            if t.dt_max is not None:
-                dt = min(dt, t.dt_max)
+            dt, why = (t.cfl * RK3_IMAG_BOUND / rate, "advective CFL") if rate > 0 else \
+                (math.inf, "")
+            if self._held_viscous and t.cfl * self._viscous_limit < dt:
+                # explicit diffusion, or a forcing that Crank–Nicolson holds to that limit
+                dt, why = t.cfl * self._viscous_limit, "explicit viscous limit"
+            if t.dt_max is not None and t.dt_max < dt:
+                dt, why = t.dt_max, "time.dt_max"
             if not math.isfinite(dt):
-                dt = (t.end or 1.0) / 100.0
+                dt, why = (t.end or 1.0) / 100.0, "time.end / 100 (no velocity scale)"
         if t.end is not None:
             left = t.end - self.time
             if left <= dt * (1 + 1e-12):
-                dt = left
+                dt, why = left, "time.end"
             elif left < 2 * dt and self.history is not None:
                 # particles: two equal steps rather than a full one and a sliver, whose impulse
                 # would carry the lagged terms of the step before into the windowed means
-                dt = 0.5 * left
+                dt, why = 0.5 * left, "time.end (two equal last steps)"
+        self.dt_limit = why
+        self.dt_limits[why] = self.dt_limits.get(why, 0) + 1
         return dt
 
     # --- the loop ----------------------------------------------------------------------------
@@ -559,6 +574,18 @@ class Simulation:
         raise exc
 
     # --- results -----------------------------------------------------------------------------
+    def fields(self, names=None) -> dict:
+        """Cell-centred fields and their coordinates as numpy arrays (``ibmflow.fields``)."""
+        from ibmflow.fields import fields
+
+        return fields(self, names)
+
+    def to_xarray(self, names=None):
+        """The fields as an xarray Dataset (``ibmflow.fields.to_xarray``; extra ``xarray``)."""
+        from ibmflow.fields import to_xarray
+
+        return to_xarray(self, names)
+
     def diagnostics(self) -> dict:
         out: dict = {}
         if self.fluid is not None:
@@ -591,6 +618,8 @@ class Simulation:
             "steps": self.step_count,
             "time": self.time,
             "last_dt": self.dt,
+            # what set dt, in steps (advective CFL, explicit viscous limit, time.dt, ...)
+            "dt_limits": dict(self.dt_limits),
             "stop_reason": self.stop_reason,
             "cells": list(self.grid.cells),
             "ncells": self.grid.ncells,

@@ -8,11 +8,13 @@ fields stay in pydantic's lax mode on purpose: PyYAML (YAML 1.1) reads ``1e-6`` 
 from __future__ import annotations
 
 import math
-from decimal import Decimal
 import re
-from typing import Annotated, Any
+from decimal import Decimal
+from typing import Annotated, Any, Literal, get_args, get_origin
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, WithJsonSchema
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, ValidationError,
+                      WithJsonSchema, model_validator)
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 __all__ = [
     "Model",
@@ -35,9 +37,81 @@ __all__ = [
 
 
 class Model(BaseModel):
-    """Every configuration model forbids unknown keys, so a misspelt key is an error."""
+    """Every configuration model forbids unknown keys, so a misspelt key is an error; float
+    fields refuse inf and NaN; a boolean is accepted only where the field is a boolean, and a
+    boolean field takes only true or false (not 1, 0 or "yes")."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True,
+                              allow_inf_nan=False)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _strict_booleans(cls, data: Any, handler: Any) -> Any:
+        bad = _boolean_errors(cls, data)
+        if not bad:
+            return handler(data)
+        both = bad
+        try:
+            handler(data)
+        except ValidationError as exc:  # report the other errors of this section too
+            keys = {b["loc"][0] for b in bad}
+            both = bad + [e for e in exc.errors(include_url=False)
+                          if not e["loc"] or e["loc"][0] not in keys]
+        try:
+            error = ValidationError.from_exception_data(cls.__name__, both)
+        except (TypeError, KeyError, ValueError):
+            error = ValidationError.from_exception_data(cls.__name__, bad)
+        raise error
+
+
+_KINDS: dict[tuple[type, str], set[str]] = {}
+
+
+def _boolean_errors(cls: type[BaseModel], data: Any) -> list:
+    if not isinstance(data, dict):
+        return []
+    bad = []
+    for key, value in data.items():
+        field = cls.model_fields.get(key) if isinstance(key, str) else None
+        if field is None or value is None:
+            continue
+        kinds = _KINDS.get((cls, key))
+        if kinds is None:
+            kinds = _KINDS[(cls, key)] = _leaf_kinds(field.annotation)
+        loc: tuple = (key,)
+        if kinds == {"bool"} and not isinstance(value, bool):
+            msg = "expected true or false"
+        elif "bool" not in kinds and "number" in kinds and isinstance(value, bool):
+            msg = "expected a number, not a boolean"
+        elif "bool" not in kinds and "number" in kinds and isinstance(value, (list, tuple)) \
+                and any(isinstance(v, bool) for v in value):
+            i = next(i for i, v in enumerate(value) if isinstance(v, bool))
+            msg, loc, value = "expected a number, not a boolean", (key, i), value[i]
+        else:
+            continue
+        bad.append(InitErrorDetails(type=PydanticCustomError("strict_boolean", msg),
+                                    loc=loc, input=value))
+    return bad
+
+
+def _leaf_kinds(tp: Any) -> set[str]:
+    """'bool', 'number', 'other' for the leaf types of an annotation (through unions,
+    Annotated, tuples and lists)."""
+    if tp is bool:
+        return {"bool"}
+    if tp in (int, float):
+        return {"number"}
+    if tp is Any:
+        return {"bool", "other"}
+    origin = get_origin(tp)
+    if origin is Literal:
+        return {"bool" if isinstance(a, bool) else "other" for a in get_args(tp)}
+    if origin is Annotated:
+        return _leaf_kinds(get_args(tp)[0])
+    args = [a for a in get_args(tp) if a is not type(None) and a is not Ellipsis]
+    if args and origin is not dict:
+        return set().union(*(_leaf_kinds(a) for a in args))
+    return {"other"}
 
 
 _PREFIX = {"": 1.0, "k": 1e3, "c": 1e-2, "m": 1e-3, "u": 1e-6, "µ": 1e-6, "n": 1e-9, "p": 1e-12,

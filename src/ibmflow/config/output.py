@@ -22,9 +22,15 @@ Axis = Literal["x", "y", "z"]
 Scalar = Literal["kinetic_energy", "max_divergence", "cfl", "dt", "mean_pressure_gradient",
                  "bulk_velocity", "wall_shear_stress", "lift_force", "particle_kinetic_energy",
                  "hydro_force_x", "hydro_force_y", "hydro_force_z", "hydro_torque_x",
-                 "hydro_torque_y", "hydro_torque_z"]
+                 "hydro_torque_y", "hydro_torque_z", "potential_energy", "max_particle_speed",
+                 "contacts", "wall_contacts", "coordination_number", "packing_fraction",
+                 "bed_height"]
 DEFAULT_SCALARS: tuple = ("kinetic_energy", "max_divergence", "cfl", "dt",
                           "mean_pressure_gradient", "wall_shear_stress")
+# the default of a scene without fluid (dry DEM)
+DRY_DEFAULT_SCALARS: tuple = ("particle_kinetic_energy", "potential_energy", "max_particle_speed",
+                              "contacts", "wall_contacts", "coordination_number",
+                              "packing_fraction", "bed_height")
 
 
 class Scheduled(Model):
@@ -72,7 +78,10 @@ class Diagnostics(Blocked):
     """Scalar time series written to ``timeseries.csv`` in the run folder (``ibmflow plot`` draws it)."""
 
     every: Steps | None = Field(None, description="run every N steps (default 10)")
-    quantities: list[Scalar] = Field(list(DEFAULT_SCALARS), min_length=1)
+    quantities: list[Scalar] = Field(
+        list(DEFAULT_SCALARS), min_length=1,
+        description="the columns; default: the fluid's, or for a scene without fluid "
+                    f"{', '.join(DRY_DEFAULT_SCALARS)}")
 
     @classmethod
     def _default_every(cls) -> int:
@@ -127,11 +136,13 @@ class Slice(Model):
     axis: Axis = "z"
     position: Fraction = 0.5
     range: tuple[float, float] | None = Field(
-        None, description="colour-map limits (SI); default: the slice's min and max at each log")
+        None, description="colour-map limits (SI), fixed for the run; default: the slice's min "
+                          "and max at its first log that has a spread (solid_fraction: 0 and 1)")
 
 
 class Rerun(Scheduled):
-    """Stream to Rerun (extra ``viz``): particles, field slices as images, scalar time series.
+    """Stream to Rerun (extra ``viz``): particles, field slices as colour-mapped float images,
+    scalar time series, optional particle arrows.
 
     ``target`` is a ``.rrd`` path (relative to the run folder), ``spawn`` (open a viewer) or
     ``connect`` / ``connect=ADDR`` (a running viewer, default ``rerun+http://127.0.0.1:9876/proxy``);
@@ -142,7 +153,13 @@ class Rerun(Scheduled):
     target: str = Field("recording.rrd", description=".rrd path, spawn, or connect[=ADDR]")
     particles: Literal["points", "ellipsoids"] = "points"
     slices: list[Slice] = Field(default_factory=lambda: [Slice()])
-    scalars: list[Scalar] = Field(list(DEFAULT_SCALARS))
+    scalars: list[Scalar] = Field(
+        list(DEFAULT_SCALARS),
+        description="time series; default: the fluid's, or for a scene without fluid "
+                    f"{', '.join(DRY_DEFAULT_SCALARS)}")
+    arrows: list[Literal["velocity", "hydro_force", "contact_force"]] = Field(
+        [], description="arrows at the particles (particles/arrows/<name>); hydro_force needs a "
+                        "fluid and contact_force interactions, else they are left out")
 
     @classmethod
     def _default_every(cls) -> int:

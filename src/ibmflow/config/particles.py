@@ -5,7 +5,9 @@
 - ``random``: ``count`` non-overlapping spheres by random sequential addition, seeded.
 
 ``build_particles(cfg, lengths, periodic)`` turns the section into a ParticleState. Spheres stay
-inside the box on non-periodic axes and must not overlap, across groups too.
+inside the box on non-periodic axes and must not overlap, across groups too, nor overlap their own
+periodic image; spheres that touch (each other or a wall) are accepted within ``TOUCH_TOLERANCE``,
+a fraction of the distance at contact.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from ibmflow.config.base import AngularVelocity, Density, Length, Model, Velocit
 from ibmflow.particles.state import CONSTRAINTS, ParticleState
 
 __all__ = ["ParticlesConfig", "ParticleItem", "ListGroup", "LatticeGroup", "RandomGroup",
-           "ParticleGroup", "build_particles"]
+           "ParticleGroup", "build_particles", "particle_count", "TOUCH_TOLERANCE"]
+
+TOUCH_TOLERANCE = 1e-9  # overlap accepted as touching, relative to r_i + r_j (or r at a wall)
 
 Radius = Annotated[Length, Field(gt=0, description="sphere radius")]
 PositiveDensity = Annotated[Density, Field(gt=0, description="sphere density")]
@@ -78,7 +82,7 @@ class RandomGroup(Model):
     seed: int = 0
     constraint: Constraint = Field("free", description=_CONSTRAINT_DOC)
     region: Region | None = None
-    max_attempts: Annotated[int, Field(ge=1, description="tries per sphere")] = 2000
+    max_attempts: Annotated[int, Field(ge=1, le=100_000, description="tries per sphere")] = 2000
 
 
 ParticleGroup = Annotated[Union[ListGroup, LatticeGroup, RandomGroup], Field(discriminator="kind")]
@@ -111,7 +115,7 @@ def _overlaps(p, r, pos, rad, lengths, periodic) -> int:
     for a in range(3):
         if periodic[a]:
             d[:, a] -= lengths[a] * np.round(d[:, a] / lengths[a])
-    hit = np.nonzero(np.sum(d * d, axis=1) < (rad + r) ** 2 * (1 - 1e-12))[0]
+    hit = np.nonzero(np.sum(d * d, axis=1) < ((rad + r) * (1 - TOUCH_TOLERANCE)) ** 2)[0]
     return int(hit[0]) if len(hit) else -1
 
 
@@ -120,8 +124,8 @@ def _random(g: RandomGroup, where: str, lengths, periodic, pos, rad):
     if np.any(hi < lo):
         raise ValueError(f"{where}: a sphere of radius {g.radius:g} m does not fit in the region")
     rng = np.random.default_rng(g.seed)
-    # hash grid over the placed spheres keeps each test local
-    cell = 2.0 * max(g.radius, max(rad, default=g.radius))
+    # hash grid over the placed spheres keeps each test local (at most 2^20 cells per axis)
+    cell = max(2.0 * max(g.radius, max(rad, default=g.radius)), float(np.max(lengths)) / 2**20)
     grid: dict[tuple, list[int]] = {}
     pos, rad = list(pos), list(rad)
     nc = np.maximum(1, (np.asarray(lengths) / cell).astype(int))
@@ -158,6 +162,19 @@ def _random(g: RandomGroup, where: str, lengths, periodic, pos, rad):
     return np.array(pos[len(pos) - placed:]).reshape(-1, 3)
 
 
+def particle_count(cfg: ParticlesConfig) -> int:
+    """Number of spheres the section asks for, without placing them."""
+    total = 0
+    for g in cfg.groups:
+        if isinstance(g, ListGroup):
+            total += len(g.items)
+        elif isinstance(g, LatticeGroup):
+            total += int(np.prod(g.n, dtype=object))
+        else:
+            total += g.count
+    return total
+
+
 def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False)) -> ParticleState:
     """A ParticleState from the section; errors name the group and item at fault."""
     lengths = np.asarray(lengths, float)
@@ -177,6 +194,13 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
 
     for gi, g in enumerate(cfg.groups):
         where = f"particles.groups[{gi}]"
+        region = getattr(g, "region", None)
+        if region is not None:
+            for a, ax in enumerate("xyz"):
+                lo, hi = region.lower[a], region.upper[a]
+                if lo < 0 or hi > lengths[a] * (1 + TOUCH_TOLERANCE):
+                    raise ValueError(f"{where}.region: {ax} from {lo:g} to {hi:g} m lies outside "
+                                     f"the box (0 to {lengths[a]:g} m)")
         if isinstance(g, ListGroup):
             for ii, it in enumerate(g.items):
                 add(f"{where}.items[{ii}]", it.position, it.velocity, it.angular_velocity,
@@ -187,7 +211,7 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
             n = np.array(g.n)
             spacing = (hi - lo) / n
             for a, ax in enumerate("xyz"):
-                if n[a] > 1 and spacing[a] < 2 * g.radius:
+                if n[a] > 1 and spacing[a] < 2 * g.radius * (1 - TOUCH_TOLERANCE):
                     raise ValueError(f"{where}.n: lattice spacing along {ax} ({spacing[a]:g} m) is "
                                      f"smaller than the diameter ({2 * g.radius:g} m)")
             for idx in np.ndindex(*g.n):
@@ -204,18 +228,31 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
     pos = np.array(cols["position"], float).reshape(-1, 3)
     rad = np.array(cols["radius"], float)
     for q in range(len(pos)):
+        slack = TOUCH_TOLERANCE * rad[q]
         for a, ax in enumerate("xyz"):
-            if not periodic[a] and (pos[q, a] - rad[q] < 0 or pos[q, a] + rad[q] > lengths[a]):
+            if not periodic[a] and (pos[q, a] - rad[q] < -slack
+                                    or pos[q, a] + rad[q] > lengths[a] + slack):
                 raise ValueError(f"{origin[q]}: sphere sticks out of the box along {ax} "
                                  f"(position {pos[q, a]:g} m, radius {rad[q]:g} m, box {lengths[a]:g} m)")
             if periodic[a]:
+                if 2 * rad[q] * (1 - TOUCH_TOLERANCE) > lengths[a]:
+                    raise ValueError(f"{origin[q]}: a sphere of radius {rad[q]:g} m overlaps its own "
+                                     f"periodic image along {ax} (diameter {2 * rad[q]:g} m, "
+                                     f"periodic box length {lengths[a]:g} m)")
                 pos[q, a] %= lengths[a]
     if len(pos) > 1:
         from ibmflow.particles.neighbours import candidate_pairs
-        pairs = candidate_pairs(pos, rad, lengths, periodic, 0.0)
+        pairs = candidate_pairs(pos, rad, lengths, periodic,
+                                -2 * TOUCH_TOLERANCE * float(rad.min()))
         if len(pairs):
             i, j = pairs[0]
-            raise ValueError(f"{origin[i]} and {origin[j]} overlap")
+            d = pos[j] - pos[i]
+            for a in range(3):
+                if periodic[a]:
+                    d[a] -= lengths[a] * np.round(d[a] / lengths[a])
+            gap = float(np.sqrt(d @ d)) - rad[i] - rad[j]
+            raise ValueError(f"{origin[i]} and {origin[j]} overlap by {-gap:.4g} m (radii "
+                             f"{rad[i]:g} and {rad[j]:g} m); spheres may touch, not overlap")
     return ParticleState(pos, np.array(cols["velocity"], float).reshape(-1, 3),
                          np.array(cols["angular_velocity"], float).reshape(-1, 3), rad,
                          np.array(cols["density"], float), np.array(cols["constraint"], np.int64),

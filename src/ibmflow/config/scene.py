@@ -20,7 +20,8 @@ from ibmflow.registry import REGISTRIES
 
 Axis = Literal["x", "y", "z"]
 PositiveLength = Annotated[Length, Field(gt=0)]
-CellCount = Annotated[int, Field(ge=1)]
+MAX_CELLS_PER_AXIS = 10**9
+CellCount = Annotated[int, Field(ge=1, le=MAX_CELLS_PER_AXIS)]
 
 
 def _kind_shorthand(v: Any) -> Any:
@@ -83,6 +84,9 @@ class Domain(Model):
         else:
             for ax, L in zip("xyz", self.lengths):
                 n = L / self.spacing
+                if n > MAX_CELLS_PER_AXIS:
+                    raise ValueError(f"spacing {self.spacing:g} gives {n:.4g} cells along {ax}, "
+                                     f"more than {MAX_CELLS_PER_AXIS:.0e}")
                 if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
                     raise ValueError(f"length {L:g} along {ax} is not a whole number of cells "
                                      f"of spacing {self.spacing:g} ({n:.6g})")

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ibmflow.particles.state import FIXED
-from ibmflow.registry import REGISTRIES
+from ibmflow.registry import REGISTRIES, PluginError, plugin_call
 
 __all__ = ["SubstepLimitError", "pair_scales", "model_steps", "substeps_needed", "substep_errors"]
 
@@ -51,11 +51,22 @@ def model_steps(params: Sequence[Any], scales, steps_per_contact: int) -> list[t
         m = reg.get(p.kind)
         best = (math.inf, 0.0, 0.0)
         for meff, reff in scales:
-            dt = m.max_dt(p, meff, reff, steps_per_contact)
+            dt = plugin_call("interactions", p.kind, "max_dt()", m.max_dt, p, meff, reff,
+                             steps_per_contact)
+            if reg.entries()[p.kind].is_plugin and not _positive(dt):
+                raise PluginError(reg.entries()[p.kind], "max_dt()",
+                                  f"returned {dt!r}; a step > 0 (inf for no limit) is expected")
             if dt < best[0]:
                 best = (dt, meff, reff)
         out.append(best)
     return out
+
+
+def _positive(x) -> bool:
+    try:
+        return float(x) > 0.0  # NaN fails too
+    except (TypeError, ValueError):
+        return False
 
 
 def substeps_needed(dt_outer: float, dt_max: float) -> int:

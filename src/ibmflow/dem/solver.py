@@ -10,6 +10,7 @@ Verlet (kick-drift-kick) with the forces evaluated at velocities predicted to th
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time as _time
 from typing import Any, Sequence
@@ -20,7 +21,7 @@ from ibmflow.dem.codegen import dem_module
 from ibmflow.dem.limits import (SubstepLimitError, model_steps, pair_scales, substep_errors,
                                 substeps_needed)
 from ibmflow.particles.state import FIXED, ParticleState
-from ibmflow.registry import REGISTRIES
+from ibmflow.registry import REGISTRIES, PluginError, plugin_call
 
 __all__ = ["DemSolver"]
 
@@ -57,12 +58,14 @@ class DemSolver:
         wv = np.zeros((3, 2, 3)) if wall_velocity is None else np.asarray(wall_velocity, float)
         self.wall_velocity = np.ascontiguousarray(wv.reshape(6, 3))
         self._mod = dem_module(self.models)
-        self._P = tuple(np.ascontiguousarray(m.pack(p), dtype=np.float64)
-                        for m, p in zip(self.models, self.params)) or (np.zeros(1),)
+        self._P = tuple(np.ascontiguousarray(
+            plugin_call("interactions", p.kind, "pack()", m.pack, p), dtype=np.float64)
+            for m, p in zip(self.models, self.params)) or (np.zeros(1),)
         n = len(state)
         rmax = float(state.radius.max()) if n else 0.0
         rmin = float(state.radius.min()) if n else 0.0
-        self.cut = max([m.reach(p, rmax) for m, p in zip(self.models, self.params)] + [0.0])
+        self.cut = max([plugin_call("interactions", p.kind, "reach()", m.reach, p, rmax)
+                        for m, p in zip(self.models, self.params)] + [0.0])
         self.skin = 0.2 * rmin if skin is None else float(skin)
         self.history_size = int(self._mod.HISTORY_SIZE)
         mass = state.mass
@@ -187,13 +190,14 @@ class DemSolver:
         if len(bext) > 1:
             bext = bext[self.perm]
         t0 = _time.perf_counter()
-        self._pairs, self.rows, self.hist = self._mod.advance(
-            nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, self._fc, self._tc,
-            self.perm, self._x, self._v, self._w, self._ri, self._invmi, self._invii, self._coni,
-            s.flow_axis, aext, bext, self._P, self.lengths, self.periodic, self.walls,
-            self.wall_velocity, self._pairs, self.rows, self.hist, self.wall_hist, self.ref_pos,
-            self.skin, self.cut, self._fci, self._tci, self._vp, self._wp, self._counters,
-            self._track)
+        with self._plugins("the DEM loop (numba compile, with its pair function inlined)"):
+            self._pairs, self.rows, self.hist = self._mod.advance(
+                nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, self._fc,
+                self._tc, self.perm, self._x, self._v, self._w, self._ri, self._invmi,
+                self._invii, self._coni, s.flow_axis, aext, bext, self._P, self.lengths,
+                self.periodic, self.walls, self.wall_velocity, self._pairs, self.rows, self.hist,
+                self.wall_hist, self.ref_pos, self.skin, self.cut, self._fci, self._tci, self._vp,
+                self._wp, self._counters, self._track)
         if self._advanced:  # the first call may compile or load the loop
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
@@ -201,6 +205,24 @@ class DemSolver:
         s.force[:] = self._fc + fext
         s.torque[:] = self._tc + text
         self.time += dt_outer
+
+    @contextlib.contextmanager
+    def _plugins(self, what: str):
+        """A numba compile error of the loop that holds plugin pair functions names the plugins
+        (the first as the PluginError's entry). Other exceptions pass through: raised in the
+        compiled loop, they may come from the loop itself as well as from a pair function."""
+        from numba.core.errors import NumbaError
+
+        try:
+            yield
+        except NumbaError as exc:
+            entries = REGISTRIES["interactions"].entries()
+            plugins = [entries[p.kind] for p in self.params if entries[p.kind].is_plugin]
+            if not plugins:
+                raise
+            others = [e.name for e in plugins[1:]]
+            where = what + (f", with plugin(s) {', '.join(others)}" if others else "")
+            raise PluginError(plugins[0], where, exc) from exc
 
     def _rebuild(self) -> None:
         s = self.state
@@ -215,10 +237,12 @@ class DemSolver:
 
     def _evaluate(self, hist, wall_hist, dt) -> None:
         """Forces of the state as it is (numbered copies current) into fc, tc."""
-        self._mod.evaluate(self._x, self._v, self._w, self._ri, self._invmi, self._P,
-                           self.lengths, self.periodic, self.walls, self.wall_velocity,
-                           self._pairs, self.rows, hist, wall_hist, self.cut, dt, self._fci,
-                           self._tci)
+        with self._plugins("the DEM force evaluation (numba compile, with its pair function "
+                           "inlined)"):
+            self._mod.evaluate(self._x, self._v, self._w, self._ri, self._invmi, self._P,
+                               self.lengths, self.periodic, self.walls, self.wall_velocity,
+                               self._pairs, self.rows, hist, wall_hist, self.cut, dt, self._fci,
+                               self._tci)
         self._fc[self.perm] = self._fci
         self._tc[self.perm] = self._tci
 

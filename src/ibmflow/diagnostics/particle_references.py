@@ -9,6 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from ibmflow.config.base import Model
+from ibmflow.diagnostics.references import nonzero_driving
 from ibmflow.registry import REGISTRIES
 
 register = REGISTRIES["reference"].register
@@ -76,7 +77,7 @@ class ZickHomsyReference:
             errs.append(("driving", "zick_homsy needs bulk_velocity driving (the superficial velocity)"))
         if not all(scene.domain.periodic):
             errs.append(("domain.boundaries", "zick_homsy needs a triply periodic box"))
-        return errs
+        return errs + nonzero_driving(scene, "zick_homsy")
 
     @staticmethod
     def evaluate(params, sim) -> dict:
@@ -186,7 +187,7 @@ class DuctLiftReference:
             errs.append(("domain.boundaries", "duct_lift needs walls on two axes"))
         if scene.driving.kind != "bulk_velocity":
             errs.append(("driving", "duct_lift needs bulk_velocity driving (u_max follows from it)"))
-        return errs
+        return errs + nonzero_driving(scene, "duct_lift")
 
     @staticmethod
     def evaluate(params, sim) -> dict:

@@ -36,6 +36,20 @@ def _needs_fluid(scene) -> list[tuple[str, str]]:
     return [] if scene.fluid is not None else [("fluid", "this reference needs a fluid section")]
 
 
+def nonzero(value, field: str, kind: str) -> list[tuple[str, str]]:
+    """An error when the scale a reference's relative error divides by is zero."""
+    if value != 0:
+        return []
+    return [(field, f"{kind} reports its error relative to {field}, which is 0 here (no flow to "
+                    f"compare); give a non-zero value or drop the reference")]
+
+
+def nonzero_driving(scene, kind: str) -> list[tuple[str, str]]:
+    if scene.driving.kind == "none":
+        return []
+    return nonzero(scene.driving.value, "driving.value", kind)
+
+
 @register("taylor_green")
 class TaylorGreenReference:
     """Exact decay of the 2-D Taylor–Green vortex, exp(-2 nu k^2 t) (Taylor & Green 1937)."""
@@ -47,7 +61,8 @@ class TaylorGreenReference:
     def check(params, scene):
         if scene.initial.kind != "taylor_green":
             return [("reference.kind", "taylor_green needs initial.kind: taylor_green")]
-        return _needs_fluid(scene)
+        return _needs_fluid(scene) + nonzero(scene.initial.amplitude, "initial.amplitude",
+                                             "taylor_green")
 
     @staticmethod
     def evaluate(params, sim) -> dict[str, float]:
@@ -66,7 +81,8 @@ class ABCReference:
     def check(params, scene):
         if scene.initial.kind != "abc":
             return [("reference.kind", "abc needs initial.kind: abc")]
-        return _needs_fluid(scene)
+        i = scene.initial
+        return _needs_fluid(scene) + nonzero(abs(i.A) + abs(i.B) + abs(i.C), "initial.A", "abc")
 
     @staticmethod
     def evaluate(params, sim) -> dict[str, float]:
@@ -97,7 +113,7 @@ class SquareDuctReference:
             errs.append(("domain.boundaries", "square_duct needs walls on exactly two axes"))
         elif scene.driving.kind == "none" or scene.driving.axis != "xyz"[flow[0]]:
             errs.append(("driving", "square_duct needs driving along the periodic axis"))
-        return errs
+        return errs + nonzero_driving(scene, "square_duct")
 
     @staticmethod
     def evaluate(params, sim) -> dict[str, float]:
@@ -187,7 +203,7 @@ class PlanePoiseuilleReference:
             errs.append(("domain.boundaries", "plane_poiseuille needs walls on exactly one axis"))
         if scene.driving.kind == "none":
             errs.append(("driving", "plane_poiseuille needs a pressure gradient or bulk velocity"))
-        return errs
+        return errs + nonzero_driving(scene, "plane_poiseuille")
 
     @staticmethod
     def evaluate(params, sim) -> dict[str, float]:

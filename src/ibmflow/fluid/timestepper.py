@@ -77,6 +77,7 @@ class FluidSolver:
         self.post_projection_hooks: list = []
         # forcing before the projection sees the last pressure gradient (set by the coupling)
         self.incremental_pressure = False
+        self.stage_cn = 0.0  # Crank–Nicolson's 0.5 nu alpha dt of the stage in progress
 
     @property
     def velocity(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -107,21 +108,24 @@ class FluidSolver:
                 # the implicit viscous term sees it and the correction below tends to zero
                 f[self.drive.axis] = self.mean_pressure_gradient * adt
             cn = 0.0 if explicit else 0.5 * adt * self.nu
+            self.stage_cn = cn
             ops.momentum_stage(self.u, self.v, self.w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
                                self.nu if explicit else 0.0, gam * dt, zet * dt, cn,
                                f[0], f[1], f[2])
             g.fill_velocity(self._star)
-            if not explicit:
-                self._helmholtz(cn)
-                g.fill_velocity(self._star)
             incremental = self.incremental_pressure and bool(self.pre_projection_hooks)
             if incremental:
                 # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
                 # predicted velocity with the last pressure gradient applied, so the projection
                 # after it only adds the pressure increment, O(dt) smaller; without forcing the
-                # projection would remove that gradient again exactly
+                # projection would remove that gradient again exactly. With Crank–Nicolson the
+                # gradient enters the implicit solve's right-hand side: applied after it, it
+                # would leave (nu adt / 2) L grad(phi) in the steady state
                 ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
                             0.0, 0.0, 0.0, us, vs, ws)
+                g.fill_velocity(self._star)
+            if not explicit:
+                self._helmholtz(cn)
                 g.fill_velocity(self._star)
             if self.pre_projection_hooks:
                 for hook in self.pre_projection_hooks:
@@ -145,6 +149,17 @@ class FluidSolver:
                 g.fill_velocity(self.velocity)
         if self.drive.kind == "bulk_velocity":
             self.mean_pressure_gradient += shift_sum / dt
+
+    def _helmholtz_slice(self, c: int) -> tuple:
+        kinds = self.helmholtz[c].kinds
+        return tuple(slice(1, self.grid.cells[a]) if kinds[a] == DIRICHLET_FACE
+                     else slice(1, self.grid.cells[a] + 1) for a in range(3))
+
+    def helmholtz_inverse(self, c: int, field: np.ndarray, cn: float) -> None:
+        """In place on the interior of component c's ghosted ``field``: (1 - cn L)^-1 with
+        homogeneous boundary values (the response to a source, e.g. a spread force)."""
+        sl = self._helmholtz_slice(c)
+        field[sl] = self.helmholtz[c].solve(field[sl].copy(), 1.0, -cn)
 
     def _helmholtz(self, cn: float) -> None:
         """Crank–Nicolson half: solve (1 - cn L) u* = rhs for each component (direct, spectral)."""

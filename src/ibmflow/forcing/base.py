@@ -41,6 +41,7 @@ class ForcingScheme:
     """Base of the registered schemes; subclasses set ``stage`` and implement ``apply``."""
 
     stage = "pre_projection"
+    fluid_solver = None  # the FluidSolver, set by the coupling
     margin = 3  # box margin in cells beyond the radius
     min_density_ratio: float | None = None  # free particles below this ratio are refused
 
@@ -53,6 +54,14 @@ class ForcingScheme:
     # (Uhlmann 2005): right for schemes that force a thin shell; a scheme that overwrites whole
     # regions of the field (ghost cell) would accumulate pressure there and sets this False
     incremental_pressure = True
+
+    @classmethod
+    def large_dt_refusal(cls, params) -> str:
+        """Why this scheme cannot step past the explicit viscous limit with Crank–Nicolson
+        ('' when it can: its forces are part of the implicit viscous solve)."""
+        return (f"{params.kind} forces the fluid outside the implicit viscous solve, so past "
+                f"the explicit viscous limit its no-slip condition fades (a fixed sphere's drag "
+                f"falls many times too low)")
 
     def set_fluid(self, nu: float) -> None:
         """Called once with the fluid's kinematic viscosity, before the first step."""
@@ -102,3 +111,26 @@ class ForcingScheme:
                            f"least {EXPLICIT_DENSITY_LIMIT - ratio:.3g}"))
         return errors
 
+
+
+def large_dt_refusal(scene) -> str:
+    """Why a particle scene with Crank–Nicolson is held to the explicit viscous limit ('' when
+    it is not: a scheme whose forces enter the implicit solve, and no particle that the
+    hydrodynamic force moves, whose explicit update needs dt well below its relaxation time)."""
+    from ibmflow.registry import REGISTRIES
+
+    forcing = getattr(scene, "forcing", None)
+    if forcing is None or getattr(scene, "particles", None) is None:
+        return ""
+    why = REGISTRIES["forcing"].get(forcing.kind).large_dt_refusal(forcing)
+    if why:
+        return why
+    moved = set()
+    for g in scene.particles.groups:
+        for it in getattr(g, "items", None) or [g]:
+            moved.add(getattr(it, "constraint", "free"))
+    if moved & {"free", "lateral_fixed"}:
+        return ("free and lateral_fixed particles move by an explicit update, accurate only for "
+                "dt well below their relaxation time; only fixed and prescribed particles may "
+                "step past the explicit viscous limit")
+    return ""

@@ -54,6 +54,7 @@ class ParticleCoupling:
                  else fluid.post_projection_hooks)
         hooks.append(self._hook)
         scheme.set_fluid(fluid.nu)
+        scheme.fluid_solver = fluid  # a scheme whose forces enter the viscous solve uses it
         if scheme.stage == "pre_projection":
             fluid.incremental_pressure = scheme.incremental_pressure
 

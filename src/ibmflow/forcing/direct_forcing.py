@@ -28,6 +28,10 @@ from ibmflow.forcing.kernels import KERNELS, SUPPORT, weights_1d
 from ibmflow.registry import REGISTRIES
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
+# the preconditioner of the coupled marker system: each particle's own system, solved to this
+# relative residual in at most this many Jacobi-PCG iterations
+PRECONDITIONER_TOLERANCE = 1e-1
+PRECONDITIONER_ITERATIONS = 16
 
 
 def sphere_markers(n: int) -> np.ndarray:
@@ -252,6 +256,99 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
         iters[p] = most
 
 
+@nb.njit(cache=True, nogil=True)
+def _spread_component(buf, c, IDX, W, nx, vals):
+    """buf += sum_l vals[l] delta_h(x - X_l) on component c's nodes (serial: markers share nodes)."""
+    for l in range(vals.shape[0]):
+        if vals[l] != 0.0:
+            _spread(buf, IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2], W[l, c, 0], W[l, c, 1],
+                    W[l, c, 2], nx, vals[l])
+
+
+@nb.njit(**_JIT)
+def _interp_component(f, c, IDX, W, nx, ok, out):
+    for l in prange(out.shape[0]):
+        out[l] = _interp(f, IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2], W[l, c, 0], W[l, c, 1],
+                         W[l, c, 2], nx) if ok[l] else 0.0
+
+
+@nb.njit(**_JIT)
+def _marker_targets(c, velocity, omega, mk_start, mk_dir, mk_r, out):
+    for p in prange(mk_start.shape[0] - 1):
+        for l in range(mk_start[p], mk_start[p + 1]):
+            r = mk_r[l]
+            out[l] = rigid_velocity(c, p, velocity, omega, r * mk_dir[l, 0], r * mk_dir[l, 1],
+                                    r * mk_dir[l, 2])
+
+
+@nb.njit(**_JIT)
+def _local_marker_solve(bvec, c, mk_start, IDX, W, LOC, dims, nx, scale, tol, maxit, out):
+    """out = M_p^-1 bvec per particle p and component c, M_p = (dV/h^3) W W^T the marker system
+    of p alone in its local box (Jacobi-preconditioned CG to relative residual tol)."""
+    for p in prange(mk_start.shape[0] - 1):
+        n0, n1 = mk_start[p], mk_start[p + 1]
+        nl = n1 - n0
+        buf = np.zeros((dims[0], dims[1], dims[2]))
+        x = np.zeros(nl)
+        r = np.zeros(nl)
+        d = np.zeros(nl)
+        q = np.zeros(nl)
+        z = np.zeros(nl)
+        dg = np.zeros(nl)
+        sc = scale[n0] if nl > 0 else 0.0
+        bb = 0.0
+        for k in range(nl):
+            l = n0 + k
+            dd = sc
+            for a in range(3):
+                s2 = 0.0
+                for e in range(nx):
+                    if IDX[l, c, a, e] >= 0:
+                        s2 += W[l, c, a, e] * W[l, c, a, e]
+                dd *= s2
+            dg[k] = 1.0 / dd if dd > 0.0 else 0.0
+            r[k] = bvec[l] if dd > 0.0 else 0.0
+            bb += r[k] * r[k]
+        rr = 0.0
+        rz = 0.0
+        for k in range(nl):
+            z[k] = dg[k] * r[k]
+            d[k] = z[k]
+            rr += r[k] * r[k]
+            rz += r[k] * z[k]
+        it = 0
+        while rr > tol * tol * bb and rz > 0.0 and it < maxit:
+            buf[:] = 0.0
+            for k in range(nl):
+                l = n0 + k
+                _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                        W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, sc * d[k])
+            dq = 0.0
+            for k in range(nl):
+                l = n0 + k
+                q[k] = _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                               W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
+                dq += d[k] * q[k]
+            if dq <= 0.0:
+                break
+            alpha = rz / dq
+            rr = 0.0
+            rzn = 0.0
+            for k in range(nl):
+                x[k] += alpha * d[k]
+                r[k] -= alpha * q[k]
+                z[k] = dg[k] * r[k]
+                rr += r[k] * r[k]
+                rzn += r[k] * z[k]
+            beta = rzn / rz
+            rz = rzn
+            for k in range(nl):
+                d[k] = z[k] + beta * d[k]
+            it += 1
+        for k in range(nl):
+            out[n0 + k] = x[k]
+
+
 @REGISTRIES["forcing"].register("direct_forcing")
 class DirectForcing(ForcingScheme):
     stage = "pre_projection"
@@ -271,12 +368,23 @@ class DirectForcing(ForcingScheme):
                               "multi-direct forcing passes (Breugem 2012)")
         tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(
             1e-6, description="cg: relative residual of the marker velocities")
+        viscous_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(
+            1e-4, description="cg with time.viscous: crank_nicolson: relative residual of the "
+                              "marker velocities in the system coupled through the implicit "
+                              "viscous solve (each iteration one Helmholtz solve)")
         max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
             50, description="cg: iterations per particle, component and stage at most")
         iterations: Annotated[int, Field(ge=1, le=20)] = Field(
             2, description="passes: multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
             1.0, description="marker spacing on the surface in grid spacings")
+
+    @classmethod
+    def large_dt_refusal(cls, params) -> str:
+        if params.solver != "cg":
+            return ("direct_forcing with solver: passes forces the fluid outside the implicit "
+                    "viscous solve; use solver: cg, whose marker system includes it")
+        return ""
 
     def __init__(self, params, grid, rho_f):
         super().__init__(params, grid, rho_f)
@@ -346,7 +454,98 @@ class DirectForcing(ForcingScheme):
         self._X[...], self._X_adt[...] = X, adt
         self._pending = None
 
+    def _implicit(self) -> bool:
+        fl = self.fluid_solver
+        return fl is not None and fl.viscous == "crank_nicolson" and self.params.solver == "cg"
+
+    def _apply_implicit(self, fields, state, adt):
+        """Marker forces inside the Crank–Nicolson solve: per component c, find x with
+        S (u* + H^-1 (dV/h^3) S^T x) = U_d, H = 1 - cn L the stage's Helmholtz operator, S the
+        kernel interpolation at every marker of every particle (the no-slip constraint of
+        Taira & Colonius 2007, eq. 12, with the viscous operator exact instead of expanded).
+        S H^-1 S^T is symmetric positive definite: conjugate gradients, each iteration one
+        Helmholtz solve; warm start from the same stage of the last step. The particles are
+        coupled through H^-1, the hydrodynamic interaction of one step."""
+        g, fl = self.grid, self.fluid_solver
+        cn = fl.stage_cn
+        nx = SUPPORT[self.params.kernel]
+        k = self._stage
+        warm = adt / self._X_adt[k] if self._X_adt[k] > 0.0 else 0.0
+        scale = self.mk_dv / g.cell_volume
+        nm = self.mk_r.size
+        target = np.empty(nm)
+        q = np.empty(nm)
+        tol2 = self.params.viscous_tolerance ** 2
+        most = 0
+        for c in range(3):
+            f = fields[c]
+            ok = np.all(np.any((self.IDX[:, c] >= 0) & (self.W[:, c] != 0.0), axis=2), axis=1)
+
+            # preconditioner: each particle's own marker system M_p = (dV/h^3) S_p S_p^T, the
+            # operator at cn = 0, solved inexactly in its local box (flexible CG outside)
+            mtol = PRECONDITIONER_TOLERANCE
+
+            def precond(rvec):
+                out = np.zeros(nm)
+                _local_marker_solve(rvec, c, self.mk_start, self.IDX, self.W, self.LOC, self.dims,
+                                    nx, scale, mtol, PRECONDITIONER_ITERATIONS, out)
+                return out
+
+            def apply_a(dvec):
+                buf = np.zeros_like(f)
+                _spread_component(buf, c, self.IDX, self.W, nx, scale * dvec)
+                fl.helmholtz_inverse(c, buf, cn)
+                _interp_component(buf, c, self.IDX, self.W, nx, ok, q)
+                return q, buf
+
+            _marker_targets(c, state.velocity, state.angular_velocity, self.mk_start, self.mk_dir,
+                            self.mk_r, target)
+            _interp_component(f, c, self.IDX, self.W, nx, ok, q)
+            b = np.where(ok, target - q, 0.0)
+            bb = float(b @ b)
+            x = np.where(ok, warm * self._X[k][:, c], 0.0)
+            Y = np.zeros_like(f)
+            r = b.copy()
+            if warm != 0.0 and bb > 0.0:
+                qq, F = apply_a(x)
+                r -= qq
+                Y += F
+            z = precond(r)
+            d = z.copy()
+            rr = float(r @ r)
+            rz = float(r @ z)
+            it = 0
+            while rr > tol2 * bb and rz > 0.0 and it < self.params.max_iterations:
+                qq, F = apply_a(d)
+                dq = float(d @ qq)
+                if dq <= 0.0:
+                    break
+                alpha = rz / dq
+                x += alpha * d
+                Y += alpha * F
+                r_old = r.copy()
+                r -= alpha * qq
+                z = precond(r)
+                rzn = float((r - r_old) @ z)  # flexible CG (Polak-Ribiere): z is inexact
+                rr = float(r @ r)
+                d = z + max(rzn / rz, 0.0) * d
+                rz = float(r @ z)
+                it += 1
+            most = max(most, it)
+            f += Y
+            self._X[k][:, c] = x
+        self._X_adt[k] = adt
+        self.last_iterations = most
+        J = self._X[k] * self.mk_dv[:, None]  # marker impulses per unit density
+        rvec = self.mk_r[:, None] * self.mk_dir
+        force = np.add.reduceat(J, self.mk_start[:-1], axis=0) if nm else np.zeros((0, 3))
+        torque = np.add.reduceat(np.cross(rvec, J), self.mk_start[:-1], axis=0) if nm else \
+            np.zeros((0, 3))
+        return self.rho_f * force / adt, self.rho_f * torque / adt
+
     def apply(self, fields, state, adt, groups):
+        if self._implicit():
+            return self._apply_implicit(fields, state, adt)
         g = self.grid
         n = len(state)
         force = np.zeros((n, 3))

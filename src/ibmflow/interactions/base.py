@@ -26,7 +26,11 @@ A model is a class registered in ``REGISTRIES["interactions"]`` with
   largest stable DEM step this model allows; ``history_size``: floats of history per contact;
   optionally ``step_advice(params, meff, reff, steps_per_contact, dt)``: the field that makes
   ``max_dt`` short and what it must become for a step of ``dt`` (for the message of a scene that
-  needs more than ``dem.max_substeps``).
+  needs more than ``dem.max_substeps``);
+- optionally ``contact_repulsion`` (a force that grows with overlap and pushes spheres apart) and
+  ``attractive`` (pulls spheres together): a set of models that attracts with no contact
+  repulsion warns at validation. A plugin that leaves them ``None`` is judged by its pair force at
+  1 % and 2 % overlap.
 
 The DEM loop is generated per combination of models and compiled with the pair functions inlined
 (``ibmflow.dem.codegen``), so a plugin runs in the same compiled loop as the built-ins.
@@ -48,6 +52,8 @@ class Interaction:
     Params: ClassVar[type]
     pair: ClassVar[Any]
     history_size: ClassVar[int] = 0
+    contact_repulsion: ClassVar[bool | None] = None  # None: judged from the pair force
+    attractive: ClassVar[bool | None] = None
 
     @staticmethod
     def pack(params: Any) -> np.ndarray:

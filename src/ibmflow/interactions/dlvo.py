@@ -180,6 +180,8 @@ class DLVO(Interaction):
                                         self.relative_permittivity)
 
     pair = dlvo_pair
+    contact_repulsion = False
+    attractive = True
 
     @staticmethod
     def pack(params) -> np.ndarray:

@@ -50,6 +50,8 @@ class Lubrication(Interaction):
             return check_ranges(self, "inner_cutoff", "outer_range")
 
     pair = lubrication_pair
+    contact_repulsion = False
+    attractive = False
 
     @staticmethod
     def pack(params) -> np.ndarray:

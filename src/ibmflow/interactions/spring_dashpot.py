@@ -113,6 +113,8 @@ class SpringDashpot(Interaction):
         friction: Annotated[float, Field(ge=0, description="Coulomb coefficient mu, eq. (81)")] = 0.0
 
     pair = spring_dashpot_pair
+    contact_repulsion = True
+    attractive = False
     history_size = 3
 
     @staticmethod

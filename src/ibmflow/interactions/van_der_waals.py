@@ -57,6 +57,8 @@ class VanDerWaals(Interaction):
             return check_ranges(self, "cutoff", "outer_range")
 
     pair = van_der_waals_pair
+    contact_repulsion = False
+    attractive = True
 
     @staticmethod
     def pack(params) -> np.ndarray:

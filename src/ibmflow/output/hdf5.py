@@ -4,7 +4,9 @@
 interpolated to cell centres; ``pressure`` (nz, ny, nx): the dynamic pressure in Pa at cell
 centres; and, with particles, ``particles/{position, radius, velocity, angular_velocity}``.
 The arrays are stored z-slowest (the transpose of the solver's (x, y, z) order) because that is
-the order XDMF's ``3DCoRectMesh`` reads. Attributes: step, time, cells, lengths.
+the order XDMF's ``3DCoRectMesh`` reads. Their dimensions carry HDF5 dimension scales: ``z``,
+``y``, ``x`` (the cell-centre coordinates, m) and, for velocity, ``component``, so that xarray
+(engine h5netcdf) and other readers find the coordinates. Attributes: step, time, cells, lengths.
 ``folder/snapshots.xdmf`` lists every snapshot in one temporal collection.
 """
 
@@ -20,6 +22,24 @@ from ibmflow.output.particles import particle_state
 from ibmflow.output.xdmf import SnapshotEntry, write_xdmf
 
 _NAME = re.compile(r"^snap_(\d{9})\.h5$")
+
+
+def _write_scales(f, grid) -> None:
+    """Datasets ``x``, ``y``, ``z`` (cell centres, m) and ``component`` (0, 1, 2: x, y, z) as
+    HDF5 dimension scales."""
+    for a, ax in enumerate("xyz"):
+        d = f.create_dataset(ax, data=grid.centres(a)[1:-1])
+        d.attrs.update({"units": "m", "long_name": f"cell centre {ax}"})
+        d.make_scale(ax)
+    c = f.create_dataset("component", data=np.arange(3, dtype=np.int64))
+    c.attrs["long_name"] = "velocity component: 0 x, 1 y, 2 z"
+    c.make_scale("component")
+
+
+def _attach(d, dims) -> None:
+    for i, name in enumerate(dims):
+        d.dims[i].attach_scale(d.file[name])
+        d.dims[i].label = name
 
 
 class Hdf5Writer:
@@ -63,14 +83,18 @@ class Hdf5Writer:
             with h5py.File(tmp, "w") as f:
                 f.attrs.update({"step": sim.step_count, "time": sim.time, "cells": sim.grid.cells,
                                 "lengths": sim.grid.lengths})
+                if self.fields:
+                    _write_scales(f, sim.grid)
                 if "velocity" in self.fields:
                     u = sim.fluid.cell_centred_velocity()  # (3, nx, ny, nz)
                     f.create_dataset("velocity", data=np.ascontiguousarray(u.transpose(3, 2, 1, 0)))
                     f["velocity"].attrs["units"] = "m/s"
+                    _attach(f["velocity"], ("z", "y", "x", "component"))
                 if "pressure" in self.fields:
                     pr = sim.fluid.phi * sim.rho
                     f.create_dataset("pressure", data=np.ascontiguousarray(pr.transpose(2, 1, 0)))
                     f["pressure"].attrs["units"] = "Pa"
+                    _attach(f["pressure"], ("z", "y", "x"))
                 if p is not None:
                     g = f.create_group("particles")
                     for k in ("position", "radius", "velocity", "angular_velocity"):

@@ -1,7 +1,8 @@
 """``ibmflow plot DIR``: figures of a finished run (matplotlib, extra ``viz``).
 
 Draws ``timeseries.png`` from ``timeseries.csv`` (one panel per quantity, logarithmic where the
-values span decades), ``particles.png`` from a particle series ``*.h5`` in the run folder
+values span decades; a quantity constant to rounding is drawn flat with its value, and a dry DEM
+run records energies, contacts and packing by default), ``particles.png`` from a particle series ``*.h5`` in the run folder
 (trajectories in the plane of their widest spread, position and velocity against time) and
 ``profiles/<name>.png`` from each ``profiles/<name>.csv`` (numerical points against the exact
 line). Returns the files written (atomically).
@@ -24,27 +25,61 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_timeseries(csv: Path, plt) -> Path | None:
-    header, rows = read_timeseries(csv)
-    if not rows:
-        return None
+NOISE = 1e-12  # relative spread below which a series is drawn as a constant
+_COUNTS = {"contacts", "wall_contacts"}  # whole numbers: drawn as steps
+
+
+def is_constant(values: np.ndarray) -> bool:
+    """True when the values vary by less than NOISE relative (rounding, not a signal)."""
+    lo, hi = float(np.min(values)), float(np.max(values))
+    return hi - lo <= NOISE * max(abs(lo), abs(hi))
+
+
+def timeseries_figure(header: list[str], rows: list[list[float]], plt):
+    """One panel per quantity with values (columns that are all n/a are left out); a constant
+    is drawn flat with its value in the label, never as a noise axis with an offset."""
     data = np.array(rows, dtype=float)
     t = data[:, 1]
     keep = [i for i in range(2, len(header)) if np.isfinite(data[:, i]).any()]  # drop n/a columns
     names = [header[i] for i in keep]
+    if not names:
+        return None
     data = np.concatenate([data[:, :2], data[:, keep]], axis=1)
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.9 * len(names) + 0.6), sharex=True,
                              squeeze=False)
     for ax, name, col in zip(axes[:, 0], names, data[:, 2:].T):
         ok = np.isfinite(col)
-        ax.plot(t[ok], col[ok], lw=1.2)
+        unit = UNITS.get(name, "")
+        if is_constant(col[ok]):
+            v = float(col[ok][0])
+            ax.plot(t[ok], np.full(ok.sum(), v), lw=1.2)
+            pad = abs(v) * 0.05 or 1.0
+            ax.set_ylim(v - pad, v + pad)
+            ax.set_yticks([v], [f"{v:.6g}"])
+            ax.set_ylabel(f"{name}\n({unit})", fontsize=8)
+            ax.set_title(f"{name} constant at {v:.6g} {unit}", fontsize=8, loc="left")
+            ax.grid(alpha=0.3)
+            continue
+        ax.plot(t[ok], col[ok], lw=1.2, drawstyle="steps-post" if name in _COUNTS else "default")
         pos = col[ok & (col > 0)]
         if pos.size == ok.sum() and pos.size > 1 and pos.max() > 100 * pos.min():
             ax.set_yscale("log")
-        ax.set_ylabel(f"{name}\n({UNITS.get(name, '')})", fontsize=8)
+        else:
+            ax.ticklabel_format(axis="y", useOffset=False)
+        ax.set_ylabel(f"{name}\n({unit})", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("simulated time (s)")
     fig.tight_layout()
+    return fig
+
+
+def plot_timeseries(csv: Path, plt) -> Path | None:
+    header, rows = read_timeseries(csv)
+    if not rows:
+        return None
+    fig = timeseries_figure(header, rows, plt)
+    if fig is None:
+        return None
     out = _save(fig, csv.with_suffix(".png"))
     plt.close(fig)
     return out

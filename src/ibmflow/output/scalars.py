@@ -6,6 +6,7 @@ apply (no walls, no particles). SI units; the table ``UNITS`` names them.
 
 from __future__ import annotations
 
+import weakref
 from typing import Callable
 
 import numpy as np
@@ -14,7 +15,9 @@ from ibmflow.output.particles import particle_state
 
 UNITS = {"kinetic_energy": "m^2/s^2", "max_divergence": "1/s", "cfl": "1", "dt": "s",
          "mean_pressure_gradient": "Pa/m", "bulk_velocity": "m/s", "wall_shear_stress": "Pa",
-         "lift_force": "N", "particle_kinetic_energy": "J",
+         "lift_force": "N", "particle_kinetic_energy": "J", "potential_energy": "J",
+         "max_particle_speed": "m/s", "contacts": "1", "wall_contacts": "1",
+         "coordination_number": "1", "packing_fraction": "1", "bed_height": "m",
          **{f"hydro_force_{ax}": "N" for ax in "xyz"}, **{f"hydro_torque_{ax}": "N m" for ax in "xyz"}}
 
 
@@ -82,6 +85,54 @@ def particle_kinetic_energy(sim) -> float | None:
                  + 0.5 * np.sum(p.inertia * np.sum(p.angular_velocity**2, axis=1)))
 
 
+def max_particle_speed(sim) -> float | None:
+    p = particle_state(sim)
+    return None if p is None else float(np.sqrt(np.max(np.sum(p.velocity**2, axis=1))))
+
+
+_PACKING: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _packing(sim) -> dict:
+    """The DEM's packing summary (energies, contacts, packing), computed once per step."""
+    dem = sim.dem
+    key = (sim.step_count, sim.time)
+    hit = _PACKING.get(dem)
+    if hit is None or hit[0] != key:
+        from ibmflow.dem.packing import packing_summary
+
+        hit = _PACKING[dem] = (key, packing_summary(dem))
+    return hit[1]
+
+
+def _dem(key: str) -> Callable:
+    """Item ``key`` of the DEM's packing summary, or None (no DEM, or not defined: bed_height
+    without a floor)."""
+    def value(sim) -> float | None:
+        if getattr(sim, "dem", None) is None:
+            return None
+        if key == "potential_energy":
+            return sim.dem.energy()["potential"]
+        return _packing(sim).get(key)
+    return value
+
+
+def default_quantities(section, name: str, sim) -> list[str]:
+    """``section.<name>`` as given, else the default for the scene: the fluid's, or the DEM's
+    for a scene without fluid."""
+    from ibmflow.config.output import DRY_DEFAULT_SCALARS
+
+    if name in section.model_fields_set or sim.fluid is not None:
+        return list(getattr(section, name))
+    return list(DRY_DEFAULT_SCALARS)
+
+
+def label(name: str) -> str:
+    """``name (unit)``, the series name a viewer shows."""
+    unit = UNITS.get(name)
+    return f"{name} ({unit})" if unit else name
+
+
 def _fluid(fn: Callable) -> Callable:
     """``fn(sim)``, or None for a scene without fluid (a dry DEM run)."""
     return lambda sim: None if sim.fluid is None else fn(sim)
@@ -99,6 +150,9 @@ SCALARS: dict[str, Callable] = {
     **{f"hydro_force_{ax}": _hydro("hydro_force", a) for a, ax in enumerate("xyz")},
     **{f"hydro_torque_{ax}": _hydro("hydro_torque", a) for a, ax in enumerate("xyz")},
     "particle_kinetic_energy": particle_kinetic_energy,
+    "max_particle_speed": max_particle_speed,
+    **{k: _dem(k) for k in ("potential_energy", "contacts", "wall_contacts",
+                            "coordination_number", "packing_fraction", "bed_height")},
 }
 
 

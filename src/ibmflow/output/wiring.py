@@ -89,9 +89,11 @@ def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=No
             writer(sim)  # the initial state
 
     if cfg.diagnostics is not None:
+        from ibmflow.output.scalars import default_quantities
         from ibmflow.output.timeseries import TimeSeriesWriter
 
-        series = TimeSeriesWriter(out / "timeseries.csv", cfg.diagnostics.quantities, cache,
+        quantities = default_quantities(cfg.diagnostics, "quantities", sim)
+        series = TimeSeriesWriter(out / "timeseries.csv", quantities, cache,
                                   sim.step_count, cfg.diagnostics.block,
                                   cfg.diagnostics.flush_seconds)
         add(cfg.diagnostics, series, "diagnostics")

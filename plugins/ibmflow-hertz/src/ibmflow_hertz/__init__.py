@@ -68,6 +68,8 @@ class HertzMindlin(Interaction):
 
     pair = hertz_mindlin_pair
     history_size = 3
+    contact_repulsion = True
+    attractive = False
 
     @staticmethod
     def pack(params) -> np.ndarray:

@@ -1,0 +1,63 @@
+"""Crank–Nicolson past the explicit viscous limit with particles: direct forcing's marker system
+solved inside the implicit viscous solve keeps a fixed sphere's drag (Zick & Homsy 1982, simple
+cubic array, phi = 0.064) at its explicit-dt value; schemes and scenes that cannot are refused,
+naming why."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ibmflow.config.loader import ConfigError, load_scene
+from ibmflow.fluid.timestepper import viscous_dt_limit
+from ibmflow.simulation import Simulation
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ZH = ["domain.cells=[16,16,16]", "time.end=1.0", "time.steady_tolerance=null"]
+
+
+def _drag(sets):
+    sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH + sets), 2)
+    summary = sim.run()
+    return summary["diagnostics"]["reference"]["K"], summary, sim
+
+
+def test_fixed_sphere_drag_at_10_and_100_times_the_explicit_viscous_limit():
+    """K (the drag normalised by Stokes' law) with Crank–Nicolson at dt = 10 and 100 x 0.9 of the
+    explicit viscous limit is within 1 % of the explicit-dt answer (issue acceptance, 8 cells per
+    diameter; the marker system coupled through (1 - cn L)^-1, the old pressure gradient inside
+    the implicit solve). Before, the forcing acted after the implicit solve and the drag fell many
+    times too low past the limit."""
+    k_explicit, _, sim = _drag([])
+    limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
+    for factor in (10, 100):
+        k, summary, _ = _drag(["time.viscous=crank_nicolson", f"time.dt={factor * 0.9 * limit}"])
+        assert k == pytest.approx(k_explicit, rel=0.01), (factor, k, k_explicit)
+        assert summary["steps"] < 1500 / factor  # the large step is taken
+
+
+def test_dt_auto_steps_past_the_viscous_limit_and_says_what_set_it():
+    sets = ["time.viscous=crank_nicolson", "time.end=100"]
+    sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + sets), 1)
+    dt = sim.choose_dt()
+    assert sim.dt_limit == "advective CFL"
+    assert dt > 10 * viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
+    held = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + [
+        "time.viscous=explicit", "time.end=100"]), 1)
+    held.choose_dt()
+    assert held.dt_limit == "explicit viscous limit"
+
+
+@pytest.mark.parametrize("sets, says", [
+    (["forcing.kind=volume_fraction"], "volume_fraction forces the fluid outside the implicit"),
+    (["forcing.kind=ghost_cell"], "ghost_cell forces the fluid outside the implicit"),
+    (["forcing.solver=passes"], "use solver: cg"),
+    (["particles.groups.0.constraint=free"], "free and lateral_fixed particles move by an explicit"),
+])
+def test_what_cannot_take_a_large_dt_is_refused_naming_why(sets, says):
+    sets = ZH[:1] + ["time.viscous=crank_nicolson", "time.dt=0.01"] + sets
+    with pytest.raises(ConfigError) as exc:
+        load_scene(EXAMPLES / "zick_homsy.yaml", sets)
+    msg = dict(exc.value.errors)["time.dt"]
+    assert "exceeds" in msg and "explicit viscous limit" in msg and says in msg, msg
