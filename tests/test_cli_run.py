@@ -108,3 +108,53 @@ def test_temporary_files_a_killed_run_left_are_removed(tmp_path):
         p.write_bytes(b"half")
     assert _couette(out, "--restart", str(out), "--set", "time.end=4e-6") == 0
     assert not any(p.exists() for p in left)
+
+
+def test_version(capsys):
+    import pytest
+
+    from ibmflow import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"ibmflow {__version__}"
+
+
+def test_progress_counts_from_where_this_run_started():
+    """After a restart (here: 10 of 20 steps already done) the percentage, rate and ETA are
+    those of this run, not of the steps before it."""
+    import io
+
+    from ibmflow.config.loader import load_scene
+    from ibmflow.simulation import ProgressPrinter, Simulation
+
+    sim = Simulation(load_scene(COUETTE, ["time.steps=20", "time.end=null"]), 1)
+    for _ in range(10):
+        sim.step()
+    out = io.StringIO()
+    printer = ProgressPrinter(out, every=5)
+    for _ in range(5):
+        sim.step()
+        printer(sim)
+    line = out.getvalue().strip().splitlines()[-1]
+    assert line.startswith("step      15") and "( 50.0 %)" in line and "steps/s" in line, line
+    assert "ETA" in line and "n/a" not in line
+
+
+def test_a_slow_first_step_says_kernels_are_compiling():
+    import io
+    import time
+
+    from ibmflow.simulation import ProgressPrinter
+
+    out = io.StringIO()
+    printer = ProgressPrinter(out)
+    printer.arm()
+    time.sleep(2.3)
+    assert "compiling kernels" in out.getvalue()
+    quick = io.StringIO()
+    p2 = ProgressPrinter(quick)
+    p2.arm()
+    p2._timer.cancel()  # what the first progress call does
+    time.sleep(2.3)
+    assert quick.getvalue() == ""

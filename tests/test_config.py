@@ -203,3 +203,16 @@ def test_override_through_the_short_form_of_a_kind_section(example):
     assert scene.forcing.kind == "volume_fraction"
     scene = load_scene(example("duct_lift.yaml"), ["forcing=direct_forcing", "forcing.iterations=3"])
     assert scene.forcing.kind == "direct_forcing" and scene.forcing.iterations == 3
+
+
+def test_the_readme_particle_scene_is_valid():
+    import re
+
+    import yaml
+
+    from ibmflow.config.loader import load_scene
+
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```yaml\n(name: sphere_on_the_floor.*?)```", text, re.S).group(1)
+    scene = load_scene(yaml.safe_load(block))
+    assert scene.particles is not None and scene.interactions and scene.output.particle_series

@@ -234,7 +234,10 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ibmflow import __version__
+
     p = argparse.ArgumentParser(prog="ibmflow", description=__doc__)
+    p.add_argument("--version", action="version", version=f"ibmflow {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     def scene_args(sp):
@@ -257,7 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(sp)
     sp.add_argument("--out", help="output folder (default runs/<scene name>)")
     sp.add_argument("--threads", type=_positive_int, help="numba and FFT threads (default: all cores)")
-    sp.add_argument("--progress", type=int, metavar="N", help="progress line every N steps")
+    sp.add_argument("--progress", type=int, metavar="N",
+                    help="progress line every N steps (0: off; default: the scene's "
+                         "output.progress, auto: every few seconds once a run takes over 3 s)")
     sp.add_argument("--quiet", action="store_true", help="do not print the summary")
     sp.add_argument("--allow-scene-change", action="store_true",
                     help="restart although the scene differs from the checkpoint's beyond "

@@ -60,7 +60,9 @@ class Scheduled(Model):
 
 
 class Progress(Model):
-    every: Annotated[int, Field(ge=0)] = Field(0, description="progress line every N steps (0: off)")
+    every: Annotated[int, Field(ge=0)] | Literal["auto"] = Field(
+        "auto", description="progress line every N steps (0: off); auto: every few seconds of "
+                            "wall time from 3 s into the run (short runs stay quiet)")
 
 
 class Blocked(Scheduled):
