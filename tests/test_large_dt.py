@@ -1,6 +1,7 @@
 """Crank–Nicolson past the explicit viscous limit with particles: direct forcing's marker system
 solved inside the implicit viscous solve keeps a fixed sphere's drag (Zick & Homsy 1982, simple
-cubic array, phi = 0.064) at its explicit-dt value; schemes and scenes that cannot are refused,
+cubic array, phi = 0.064) at its explicit-dt value; a free sphere stepped at many relaxation
+times (implicit Stokes drag) turns with the flow; schemes and scenes that cannot are refused,
 naming why."""
 
 from __future__ import annotations
@@ -53,7 +54,9 @@ def test_dt_auto_steps_past_the_viscous_limit_and_says_what_set_it():
     (["forcing.kind=volume_fraction"], "volume_fraction forces the fluid outside the implicit"),
     (["forcing.kind=ghost_cell"], "ghost_cell forces the fluid outside the implicit"),
     (["forcing.solver=passes"], "use solver: cg"),
-    (["particles.groups.0.constraint=free"], "free and lateral_fixed particles move by an explicit"),
+    (["particles.groups.0.constraint=free",
+      "interactions=[{kind: spring_dashpot, normal_stiffness: 1.0, restitution: 0.9, friction: 0.3}]"],
+     "the DEM holds the hydrodynamic force over its sub-steps"),
 ])
 def test_what_cannot_take_a_large_dt_is_refused_naming_why(sets, says):
     sets = ZH[:1] + ["time.viscous=crank_nicolson", "time.dt=0.01"] + sets
@@ -61,3 +64,25 @@ def test_what_cannot_take_a_large_dt_is_refused_naming_why(sets, says):
         load_scene(EXAMPLES / "zick_homsy.yaml", sets)
     msg = dict(exc.value.errors)["time.dt"]
     assert "exceeds" in msg and "explicit viscous limit" in msg and says in msg, msg
+
+
+@pytest.mark.parametrize("ratio", [10, 100, 1000])
+def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio):
+    """A free sphere (density ratio 1.5, d = 0.5) at the centre of plane Couette flow (gap 3,
+    walls at -+0.075, nu = 100, 16 x 16 x 24 cells) with Crank–Nicolson at dt = 10, 100 and 1000
+    relaxation times tau_p = rho_p d^2 / (18 mu), 64 to 6400 x the explicit viscous limit: it
+    turns at omega = gamma/2 within 2 % (Stokes; the explicit-dt run at this resolution gives
+    0.9866 of it) and does not drift (below 1 % of the wall speed; issue acceptance). Without the
+    implicit drag the update overshoots by dt/tau_p and diverges."""
+    import numpy as np
+
+    base = ["domain.cells=[16,16,24]", "fluid.viscosity=100", "time.steady_tolerance=null",
+            "reference=null", "time.viscous=crank_nicolson"]
+    tau = 1.5 * 0.5**2 / (18 * 100.0)
+    dt = ratio * tau
+    sim = Simulation(load_scene(EXAMPLES / "couette_sphere.yaml",
+                                base + [f"time.dt={dt}", f"time.end={60 * dt}"]), 1)
+    w = sim.run()["diagnostics"]["particles"]["windowed"]["particle0"]
+    shear = 0.15 / 3.0
+    assert w["angular_velocity"]["mean"][1] == pytest.approx(shear / 2, rel=0.02)
+    assert np.linalg.norm(w["velocity"]["mean"]) < 0.01 * 0.075

@@ -22,6 +22,7 @@ from ibmflow.fluid.timestepper import (RK3_IMAG_BOUND, Drive, FluidSolver,
                                        viscous_dt_limit)
 from ibmflow.grid import Grid
 from ibmflow.output.guard import scan as guard_scan
+from ibmflow.particles.state import FIXED
 from ibmflow.registry import REGISTRIES
 
 
@@ -216,6 +217,21 @@ class Simulation:
             rate = sum(max(s, self._velocity_scale) / hi for s, hi in zip(speeds, h))
             if not math.isfinite(rate):
                 self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())
+            if not self._held_viscous and self.forcing is not None and self.forcing.moving:
+                # past the viscous limit the particles' own motion bounds dt: their surface
+                # speed, and the distance their acceleration covers in a step (a sphere
+                # settling from rest)
+                st = self.particles
+                hmin = min(h)
+                surface = np.abs(st.velocity).sum(axis=1) + np.abs(st.angular_velocity).sum(axis=1) * st.radius
+                rate = max(rate, float(np.max(surface, initial=0.0)) * 3.0 / hmin)
+                acc = np.linalg.norm(self.forcing._accel, axis=1)
+                free = st.constraint != FIXED
+                g = float(np.linalg.norm(self.scene.gravity))
+                buoy = g * np.abs(1.0 - self.rho / st.density)
+                amax = float(np.max(np.maximum(acc, buoy)[free], initial=0.0))
+                if amax > 0:
+                    rate = max(rate, 1.0 / math.sqrt(hmin / amax))
             dt, why = (t.cfl * RK3_IMAG_BOUND / rate, "advective CFL") if rate > 0 else \
                 (math.inf, "")
             if self._held_viscous and t.cfl * self._viscous_limit < dt:

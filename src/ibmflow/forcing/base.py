@@ -115,8 +115,8 @@ class ForcingScheme:
 
 def large_dt_refusal(scene) -> str:
     """Why a particle scene with Crank–Nicolson is held to the explicit viscous limit ('' when
-    it is not: a scheme whose forces enter the implicit solve, and no particle that the
-    hydrodynamic force moves, whose explicit update needs dt well below its relaxation time)."""
+    it is not: a scheme whose forces enter the implicit solve, and no DEM sub-stepping of
+    particles that the hydrodynamic force moves)."""
     from ibmflow.registry import REGISTRIES
 
     forcing = getattr(scene, "forcing", None)
@@ -129,8 +129,8 @@ def large_dt_refusal(scene) -> str:
     for g in scene.particles.groups:
         for it in getattr(g, "items", None) or [g]:
             moved.add(getattr(it, "constraint", "free"))
-    if moved & {"free", "lateral_fixed"}:
-        return ("free and lateral_fixed particles move by an explicit update, accurate only for "
-                "dt well below their relaxation time; only fixed and prescribed particles may "
-                "step past the explicit viscous limit")
+    if moved & {"free", "lateral_fixed"} and getattr(scene, "interactions", None):
+        return ("the DEM holds the hydrodynamic force over its sub-steps, so contacts inside a "
+                "step past the explicit viscous limit would overshoot; without interactions, "
+                "free particles may step past it")
     return ""

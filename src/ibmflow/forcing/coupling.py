@@ -55,6 +55,15 @@ class ParticleCoupling:
         hooks.append(self._hook)
         scheme.set_fluid(fluid.nu)
         scheme.fluid_solver = fluid  # a scheme whose forces enter the viscous solve uses it
+        # past the explicit viscous limit (Crank–Nicolson, forces inside its solve) dt may be
+        # many particle relaxation times: the drag's dependence on the particle's own velocity
+        # is then taken implicitly, linearised with Stokes' coefficients 3 pi mu d and pi mu d^3
+        # (a backward-Euler relaxation that changes no steady state: F + W = 0 there)
+        large = fluid.viscous == "crank_nicolson" and not scheme.large_dt_refusal(scheme.params)
+        mu = rho_f * fluid.nu
+        d = 2.0 * state.radius
+        self.drag_coefficient = 3.0 * np.pi * mu * d if large else np.zeros(n)
+        self.rotation_coefficient = np.pi * mu * d**3 if large else np.zeros(n)
         if scheme.stage == "pre_projection":
             fluid.incremental_pressure = scheme.incremental_pressure
 
@@ -128,9 +137,12 @@ class ParticleCoupling:
         weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
         mv = self.virtual_mass * self.rho_f * st.volume
         iv = self.virtual_mass * self.rho_f / st.density * st.inertia
-        # Schwarz et al. (2015) eq. 13: (m + C rho_f V) a = F + W + C rho_f V a_prev
-        acc = (self.hydro_force + weight + mv[:, None] * self._accel) / (st.mass + mv)[:, None]
-        alp = (self.hydro_torque + iv[:, None] * self._alpha) / (st.inertia + iv)[:, None]
+        # Schwarz et al. (2015) eq. 13: (m + C rho_f V) a = F + W + C rho_f V a_prev, with the
+        # implicit drag (m + C rho_f V + c dt) a on the left when dt may exceed the relaxation time
+        acc = (self.hydro_force + weight + mv[:, None] * self._accel) / \
+            (st.mass + mv + self.drag_coefficient * dt)[:, None]
+        alp = (self.hydro_torque + iv[:, None] * self._alpha) / \
+            (st.inertia + iv + self.rotation_coefficient * dt)[:, None]
         self.motion_force = st.mass[:, None] * acc - weight
         self.motion_torque = st.inertia[:, None] * alp
 
