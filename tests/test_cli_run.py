@@ -158,3 +158,21 @@ def test_a_slow_first_step_says_kernels_are_compiling():
     p2._timer.cancel()  # what the first progress call does
     time.sleep(2.3)
     assert quick.getvalue() == ""
+
+
+def test_a_checkpoint_the_disk_cannot_hold_is_refused_before_it_is_written(tmp_path, capsys,
+                                                                         monkeypatch):
+    """HDF5 reports a full disk late, part of it only while closing the file (on a 600 kB tmpfs
+    that left a renamed, unreadable checkpoint and a segfault at exit): the space is checked
+    first, and the run ends with exit 4 and the bytes needed."""
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    real = shutil.disk_usage
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(*real(p)[:2], 20_000))
+    out = tmp_path / "small"
+    code = _couette(out, "--set", "output.checkpoint={every: 4}")
+    err = capsys.readouterr().err
+    assert code == 4 and "bytes needed, 20000 free" in err and "Traceback" not in err, err
+    assert not (out / "checkpoints").exists() or not list((out / "checkpoints").glob("*.h5"))

@@ -176,7 +176,8 @@ def test_set_overrides(example):
 
 def test_examples_validate(example):
     for name in sorted(os.listdir(ROOT / "examples")):
-        if name.endswith(".yaml"):
+        # aggregate.yaml cuts from a dry packing's run: test_aggregates.py gives it a packing
+        if name.endswith(".yaml") and name != "aggregate.yaml":
             load_scene(example(name))
 
 

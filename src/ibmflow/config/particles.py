@@ -2,16 +2,22 @@
 
 - ``list``: explicit items (position, velocity, angular_velocity, radius, density, constraint);
 - ``lattice``: simple cubic, ``n`` per axis, centred in cells of the box (or of ``region``);
-- ``random``: ``count`` non-overlapping spheres by random sequential addition, seeded.
+- ``random``: ``count`` non-overlapping spheres by random sequential addition, seeded;
+- ``aggregate``: spheres cut from a dry packing (a scene's run, a checkpoint, a particle series or
+  an HDF5 file) to an outer diameter, optionally hollowed, placed at a position
+  (``ibmflow.particles.aggregate``).
 
 ``build_particles(cfg, lengths, periodic)`` turns the section into a ParticleState. Spheres stay
 inside the box on non-periodic axes and must not overlap, across groups too, nor overlap their own
 periodic image; spheres that touch (each other or a wall) are accepted within ``TOUCH_TOLERANCE``,
-a fraction of the distance at contact.
+a fraction of the distance at contact. Spheres of one aggregate may overlap by up to its
+``overlap_tolerance``, an absolute length (the adhesion of a settled packing leaves overlaps of
+tenths of a nanometre).
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Annotated, Literal, Union
 
 import numpy as np
@@ -21,9 +27,11 @@ from ibmflow.config.base import AngularVelocity, Density, Length, Model, Velocit
 from ibmflow.particles.state import CONSTRAINTS, ParticleState
 
 __all__ = ["ParticlesConfig", "ParticleItem", "ListGroup", "LatticeGroup", "RandomGroup",
-           "ParticleGroup", "build_particles", "particle_count", "TOUCH_TOLERANCE"]
+           "AggregateGroup", "ParticleGroup", "build_particles", "particle_count",
+           "aggregate_report", "describe_aggregates", "TOUCH_TOLERANCE", "AGGREGATE_OVERLAP"]
 
 TOUCH_TOLERANCE = 1e-9  # overlap accepted as touching, relative to r_i + r_j (or r at a wall)
+AGGREGATE_OVERLAP = 0.5e-9  # m: default overlap accepted inside an aggregate (adhesion: ~0.3 nm)
 
 Radius = Annotated[Length, Field(gt=0, description="sphere radius")]
 PositiveDensity = Annotated[Density, Field(gt=0, description="sphere density")]
@@ -85,7 +93,81 @@ class RandomGroup(Model):
     max_attempts: Annotated[int, Field(ge=1, le=100_000, description="tries per sphere")] = 2000
 
 
-ParticleGroup = Annotated[Union[ListGroup, LatticeGroup, RandomGroup], Field(discriminator="kind")]
+class AggregateGroup(Model):
+    """Spheres cut from a dry packing: those whose centres lie within outer_diameter/2 of centre
+    (cut: whole, those wholly inside), less those of the hollow core of inner_diameter, moved so
+    that centre lands on position, optionally turned by a seeded random rotation about it."""
+
+    kind: Literal["aggregate"] = "aggregate"
+    packing: str = Field(..., min_length=1, description=(
+        "where the packing is, relative to the current directory: a scene file (its run folder "
+        "runs/<name>: newest checkpoint, else particle series), a run or checkpoint folder, a "
+        "checkpoint, a particle series (last record) or an HDF5 file with datasets position "
+        "(N, 3) and radius (N,) in m"))
+    outer_diameter: Annotated[Length, Field(gt=0, description="diameter of the cut sphere")]
+    inner_diameter: Annotated[Length, Field(gt=0, description=(
+        "diameter of the hollow core removed from it (default: none, a dense aggregate)"))] \
+        | None = None
+    centre: Vec | None = Field(None, description=(
+        "centre of the cut in the packing's frame (default: the packing's centre of mass at "
+        "uniform density)"))
+    position: Vec | None = Field(None, description=(
+        "where the centre goes (default: the box centre)"))
+    cut: Literal["centre", "whole"] = Field("centre", description=(
+        "centre: keep the spheres whose centres lie in the shell (the packing's solid fraction "
+        "carries over); whole: only those wholly inside it"))
+    rotation: Literal["none", "random"] = Field("none", description=(
+        "random: turn the aggregate about its centre by a rotation drawn uniformly, from seed"))
+    seed: int = 0
+    density: PositiveDensity
+    velocity: VelVec = (0.0, 0.0, 0.0)
+    constraint: Constraint = Field("free", description=_CONSTRAINT_DOC)
+    overlap_tolerance: Annotated[Length, Field(ge=0, description=(
+        "largest overlap accepted between two spheres of the aggregate, in m (default 0.5 nm: "
+        "van der Waals adhesion leaves overlaps up to about 0.3 nm in a settled packing)"))] \
+        = AGGREGATE_OVERLAP
+
+    @model_validator(mode="after")
+    def _core(self):
+        if self.inner_diameter is not None and self.inner_diameter >= self.outer_diameter:
+            raise ValueError(f"inner_diameter ({self.inner_diameter:g} m) must be smaller than "
+                             f"outer_diameter ({self.outer_diameter:g} m): the hollow core would "
+                             f"take the whole aggregate")
+        return self
+
+    def spheres(self):
+        """The cut (``ibmflow.particles.aggregate.Cut``), before placement; raises PackingError."""
+        from ibmflow.particles.aggregate import read_packing
+
+        return _cut(read_packing(self.packing), self.outer_diameter, self.inner_diameter,
+                    self.centre, self.cut, self.overlap_tolerance)
+
+    @property
+    def count(self) -> int:
+        """Spheres in the aggregate; 0 when the packing cannot be read (building says why)."""
+        try:
+            return len(self.spheres().radius)
+        except (ValueError, OSError):
+            return 0
+
+    @property
+    def radius(self) -> float:
+        """The largest radius in the aggregate; 0 when the packing cannot be read."""
+        try:
+            return float(self.spheres().radius.max())
+        except (ValueError, OSError):
+            return 0.0
+
+
+@functools.lru_cache(maxsize=32)
+def _cut(packing, outer, inner, centre, mode, tolerance):
+    from ibmflow.particles.aggregate import cut_packing
+
+    return cut_packing(packing, outer, inner, centre, mode, tolerance)
+
+
+ParticleGroup = Annotated[Union[ListGroup, LatticeGroup, RandomGroup, AggregateGroup],
+                          Field(discriminator="kind")]
 
 
 class ParticlesConfig(Model):
@@ -162,6 +244,81 @@ def _random(g: RandomGroup, where: str, lengths, periodic, pos, rad):
     return np.array(pos[len(pos) - placed:]).reshape(-1, 3)
 
 
+def _place_aggregate(g: AggregateGroup, where: str, lengths, periodic):
+    """Centres and radii of an aggregate group in the box; errors name the field and numbers."""
+    from ibmflow.particles.aggregate import PackingError, random_rotation
+
+    try:
+        cut = g.spheres()
+    except PackingError as exc:
+        raise ValueError(f"{where}.{exc.field}: {exc}") from None
+    if cut.over_tolerance:
+        a, b = cut.worst
+        raise ValueError(
+            f"{where}.overlap_tolerance: {cut.over_tolerance} pair(s) of spheres of the aggregate "
+            f"overlap by more than {g.overlap_tolerance:.4g} m; the largest, "
+            f"{cut.max_overlap:.4g} m, "
+            f"between rows {int(cut.index[a])} and {int(cut.index[b])} of the packing (radii "
+            f"{cut.radius[a]:.4g} and {cut.radius[b]:.4g} m, {cut.packing.source}); raise "
+            f"overlap_tolerance to at least {cut.max_overlap:.4g} m or settle the packing further")
+    rot = random_rotation(g.seed) if g.rotation == "random" else np.eye(3)
+    c = np.asarray(lengths, float) / 2 if g.position is None else np.asarray(g.position, float)
+    pos = c + cut.offset @ rot.T
+    rad = cut.radius
+    lo, hi = pos - rad[:, None], pos + rad[:, None]
+    slack = TOUCH_TOLERANCE * float(rad.min())
+    for a, ax in enumerate("xyz"):
+        span_lo, span_hi = float(lo[:, a].min()), float(hi[:, a].max())
+        if periodic[a]:
+            if span_hi - span_lo > lengths[a] * (1 - TOUCH_TOLERANCE):
+                raise ValueError(
+                    f"{where}.outer_diameter: the aggregate spans {span_hi - span_lo:.4g} m along "
+                    f"{ax}, more than the periodic box ({lengths[a]:g} m): it would overlap its "
+                    f"own periodic image")
+        elif span_lo < -slack or span_hi > lengths[a] + slack:
+            raise ValueError(
+                f"{where}.position: the aggregate does not fit in the box along {ax}: about "
+                f"{c[a]:.4g} m its spheres span {span_lo:.4g} to {span_hi:.4g} m (outer diameter "
+                f"{g.outer_diameter:.4g} m), the box 0 to {lengths[a]:g} m; move position or "
+                f"lower outer_diameter")
+    return pos, rad
+
+
+def aggregate_report(cfg: ParticlesConfig) -> list[dict]:
+    """Per aggregate group: its packing, sphere count, solid fraction (sphere volumes over the
+    outer sphere's), contacts (surface gap within overlap_tolerance), coordination number and
+    largest overlap; built from the cut, so it holds for any placement."""
+    out = []
+    for gi, g in enumerate(cfg.groups):
+        if not isinstance(g, AggregateGroup):
+            continue
+        cut = g.spheres()
+        d = {"group": f"particles.groups[{gi}]", "packing": cut.packing.source,
+             "packing_count": len(cut.packing), "count": len(cut.radius),
+             "outer_diameter": g.outer_diameter, "inner_diameter": g.inner_diameter,
+             "centre": [float(v) for v in cut.centre], "solid_fraction": cut.solid_fraction,
+             "contacts": cut.contacts, "coordination_number": cut.coordination_number,
+             "max_overlap": cut.max_overlap}
+        if g.inner_diameter is not None:
+            shell = np.pi / 6 * (g.outer_diameter**3 - g.inner_diameter**3)
+            d["shell_solid_fraction"] = float(np.sum(4 / 3 * np.pi * cut.radius**3) / shell)
+        out.append(d)
+    return out
+
+
+def describe_aggregates(cfg: ParticlesConfig) -> list[str]:
+    """One line per aggregate group, for ``ibmflow validate`` and run logs."""
+    out = []
+    for a in aggregate_report(cfg):
+        hollow = (f", hollow to {a['inner_diameter']:.4g} m (shell solid fraction "
+                  f"{a['shell_solid_fraction']:.3f})" if a["inner_diameter"] is not None else "")
+        out.append(f"{a['group']}: aggregate of {a['count']} spheres cut from {a['packing']} "
+                   f"({a['packing_count']} spheres), outer diameter {a['outer_diameter']:.4g} m"
+                   f"{hollow}, solid fraction {a['solid_fraction']:.3f}, coordination number "
+                   f"{a['coordination_number']:.2f}, largest overlap {a['max_overlap']:.3g} m")
+    return out
+
+
 def particle_count(cfg: ParticlesConfig) -> int:
     """Number of spheres the section asks for, without placing them."""
     total = 0
@@ -182,6 +339,8 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
     cols = {k: [] for k in ("position", "velocity", "angular_velocity", "radius", "density",
                             "constraint")}
     origin: list[str] = []
+    group: list[int] = []  # group index of each sphere
+    tolerance: dict[int, float] = {}  # aggregate groups: overlap accepted inside them
 
     def add(where, p, v, w, r, rho, con):
         cols["position"].append(p)
@@ -218,12 +377,17 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
                 p = lo + (np.array(idx) + 0.5) * spacing
                 add(f"{where}[{idx}]", p, g.velocity, (0.0, 0.0, 0.0), g.radius, g.density,
                     g.constraint)
+        elif isinstance(g, AggregateGroup):
+            for k, (p, r) in enumerate(zip(*_place_aggregate(g, where, lengths, periodic))):
+                add(f"{where}[{k}]", p, g.velocity, (0.0, 0.0, 0.0), r, g.density, g.constraint)
+            tolerance[gi] = g.overlap_tolerance
         else:
             placed = _random(g, where, lengths, periodic, np.array(cols["position"]).reshape(-1, 3),
                              np.array(cols["radius"]))
             for k, p in enumerate(placed):
                 add(f"{where}[{k}]", p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), g.radius, g.density,
                     g.constraint)
+        group.extend([gi] * (len(origin) - len(group)))
 
     pos = np.array(cols["position"], float).reshape(-1, 3)
     rad = np.array(cols["radius"], float)
@@ -244,6 +408,15 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
         from ibmflow.particles.neighbours import candidate_pairs
         pairs = candidate_pairs(pos, rad, lengths, periodic,
                                 -2 * TOUCH_TOLERANCE * float(rad.min()))
+        if len(pairs) and tolerance:  # inside an aggregate, overlaps up to its tolerance pass
+            gp = np.asarray(group)[pairs]
+            d = pos[pairs[:, 1]] - pos[pairs[:, 0]]
+            for a in range(3):
+                if periodic[a]:
+                    d[:, a] -= lengths[a] * np.round(d[:, a] / lengths[a])
+            over = rad[pairs[:, 0]] + rad[pairs[:, 1]] - np.sqrt((d * d).sum(axis=1))
+            tol = np.array([tolerance.get(int(k), -1.0) for k in gp[:, 0]])
+            pairs = pairs[(gp[:, 0] != gp[:, 1]) | (over > tol)]
         if len(pairs):
             i, j = pairs[0]
             d = pos[j] - pos[i]
@@ -251,8 +424,10 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
                 if periodic[a]:
                     d[a] -= lengths[a] * np.round(d[a] / lengths[a])
             gap = float(np.sqrt(d @ d)) - rad[i] - rad[j]
+            hint = ("" if group[i] not in tolerance and group[j] not in tolerance else
+                    "; an aggregate's overlap_tolerance applies between its own spheres only")
             raise ValueError(f"{origin[i]} and {origin[j]} overlap by {-gap:.4g} m (radii "
-                             f"{rad[i]:g} and {rad[j]:g} m); spheres may touch, not overlap")
+                             f"{rad[i]:g} and {rad[j]:g} m); spheres may touch, not overlap{hint}")
     return ParticleState(pos, np.array(cols["velocity"], float).reshape(-1, 3),
                          np.array(cols["angular_velocity"], float).reshape(-1, 3), rad,
                          np.array(cols["density"], float), np.array(cols["constraint"], np.int64),

@@ -29,6 +29,22 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             tmp_path.unlink()
 
 
+def ensure_space(folder: str | Path, nbytes: int) -> None:
+    """Refuse a write of about ``nbytes`` into ``folder`` that the disk cannot hold (ENOSPC
+    before the first byte: HDF5 reports a full disk late, some of it only while closing)."""
+    import errno
+    import shutil
+
+    folder = Path(folder)
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    need = int(nbytes * 1.05) + (1 << 16)  # the format's own overhead
+    if need > free:
+        raise OSError(errno.ENOSPC, f"No space left on device: {need} bytes needed, {free} free",
+                      str(folder))
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ibmflow.output.atomic import atomic_path
+from ibmflow.output.atomic import atomic_path, ensure_space
 
 FORMAT = "ibmflow-checkpoint-1"
 _NAME = re.compile(r"^ckpt_(\d{9})\.h5$")
@@ -32,6 +32,9 @@ def write_checkpoint(path: str | Path, state: dict[str, Any], meta: dict[str, An
     import h5py
 
     path = Path(path)
+    ensure_space(path.parent, sum(np.asarray(v).nbytes for v in state.values()
+                                  if not isinstance(v, str)) + len(json.dumps(meta or {},
+                                                                              default=str)))
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
@@ -42,6 +45,7 @@ def write_checkpoint(path: str | Path, state: dict[str, Any], meta: dict[str, An
                     f.create_dataset(key, data=value, dtype=h5py.string_dtype())
                 else:
                     f.create_dataset(key, data=np.asarray(value))
+            f.flush()  # a write error raises here, before the rename, not in a destructor
     return path
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ibmflow.output.atomic import atomic_path
+from ibmflow.output.atomic import atomic_path, ensure_space
 from ibmflow.output.particles import particle_state
 from ibmflow.output.xdmf import SnapshotEntry, write_xdmf
 
@@ -79,6 +79,8 @@ class Hdf5Writer:
             return
         name = f"snap_{sim.step_count:09d}.h5"
         p = particle_state(sim) if self.particles else None
+        nbytes = 8 * sim.grid.ncells * (3 * ("velocity" in self.fields) + ("pressure" in self.fields))
+        ensure_space(self.folder, nbytes + (0 if p is None else 80 * len(p.radius)))
         with atomic_path(self.folder / name) as tmp:
             with h5py.File(tmp, "w") as f:
                 f.attrs.update({"step": sim.step_count, "time": sim.time, "cells": sim.grid.cells,
@@ -99,6 +101,7 @@ class Hdf5Writer:
                     g = f.create_group("particles")
                     for k in ("position", "radius", "velocity", "angular_velocity"):
                         g.create_dataset(k, data=getattr(p, k))
+                f.flush()  # a write error raises here, before the rename, not in a destructor
         self.entries.append(SnapshotEntry(sim.step_count, sim.time, name, self.fields,
                                           0 if p is None else len(p.radius)))
         write_xdmf(self.xdmf, self.entries, self.cells, self.spacing)

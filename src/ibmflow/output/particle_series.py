@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ibmflow.output.atomic import atomic_path
+from ibmflow.output.atomic import atomic_path, ensure_space
 from ibmflow.output.blocks import BlockBuffer
 
 FORMAT = "ibmflow-particles-1"
@@ -119,6 +119,7 @@ def _create(path: Path, ids, radius, quantities, rows: dict | None, meta: dict) 
             if n:
                 t[...] = rows["time"]
                 s[...] = rows["step"]
+            f.flush()  # a write error raises here, before the rename, not in a destructor
 
 
 class ParticleSeriesWriter:
@@ -167,6 +168,7 @@ class ParticleSeriesWriter:
     def _append(self, block: list) -> None:
         f = self.file
         n, k = f["step"].shape[0], len(block)
+        ensure_space(self.path.parent, k * (16 + 24 * len(self.ids) * len(self.quantities)))
         for q in self.quantities:  # the data first, the step last: see the module docstring
             d = f[q]
             d.resize(n + k, axis=0)
