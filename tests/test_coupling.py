@@ -188,9 +188,11 @@ def test_settling_velocity_order_in_dt(kind):
 
 
 def test_crank_nicolson_with_particles_is_limited():
-    """Crank–Nicolson with particles: a fixed dt beyond the explicit viscous limit is refused,
-    naming time.dt and the limit; dt: auto is held to the limit, with a warning."""
-    sets = ["time.viscous=crank_nicolson", "domain.cells=[40,40,40]", "time.end=1e-7"]
+    """Crank–Nicolson with a scheme that forces outside the implicit solve (volume fraction): a
+    fixed dt beyond the explicit viscous limit is refused, naming time.dt and the limit; dt: auto
+    is held to the limit, with a warning (tests/test_large_dt.py has the schemes that may)."""
+    sets = ["time.viscous=crank_nicolson", "domain.cells=[40,40,40]", "time.end=1e-7",
+            "forcing.kind=volume_fraction"]
     with pytest.raises(ConfigError) as exc:
         load_scene(EXAMPLES / "duct_lift.yaml", sets + ["time.dt=1e-7"])
     text = exc.value.format()

@@ -38,6 +38,11 @@ def cmd_validate(args) -> int:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     n = scene.domain.n
     print(f"{args.file}: valid (scene '{scene.name}', grid {n[0]}x{n[1]}x{n[2]})")
+    if getattr(scene, "particles", None) is not None:
+        from ibmflow.config.particles import describe_aggregates
+
+        for line in describe_aggregates(scene.particles):
+            print(f"  {line}")
     return 0
 
 
@@ -222,6 +227,41 @@ def cmd_compare(args) -> int:
     return 0 if all(r.status == "ok" for r in runs) else 1
 
 
+def cmd_study(args) -> int:
+    """Exit 0 when every run finished and every search found its root, 1 when any did not, 2 for
+    bad input (nothing runs), 130 when interrupted (finished runs are kept; the table is written)."""
+    from ibmflow.config.loader import ConfigError
+    from ibmflow.output.folder import FolderInUse
+    from ibmflow.study import StudyError, run_study
+    from ibmflow.study.executors import ExecutorError
+
+    again = ["ibmflow", "study", args.file, "--out", args.out]
+    for flag in ("jobs", "threads", "scheduler", "local_cluster"):
+        if getattr(args, flag) is not None:
+            again += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
+    try:
+        result = run_study(args.file, args.out, jobs=args.jobs, threads=args.threads,
+                           scheduler=args.scheduler, local_cluster=args.local_cluster,
+                           retry_failed=args.retry_failed, resume_hint=again)
+    except ConfigError as exc:
+        print(exc.format(), file=sys.stderr)
+        return EXIT_INVALID
+    except (StudyError, ExecutorError, FolderInUse) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except OSError as exc:
+        what = f"{exc.strerror}: {exc.filename}" if exc.strerror else str(exc)
+        print(f"error: cannot write the study's outputs under {args.out} ({what})", file=sys.stderr)
+        return EXIT_IO
+    except KeyboardInterrupt:  # while the points are planned, before any run
+        print("interrupted before any run started", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if result.interrupted:
+        return EXIT_INTERRUPTED
+    ok = all(p.status == "ok" for p in result.points)
+    return 0 if ok and all(s.status == "ok" for s in result.searches) else 1
+
+
 def _positive_int(text: str) -> int:
     """A whole number >= 1 (--threads)."""
     try:
@@ -294,6 +334,29 @@ def build_parser() -> argparse.ArgumentParser:
                          "diagnostics.kinetic_energy or diagnostics.particles.mean_velocity.2 "
                          "(repeatable; a column each in compare.csv and compare.json)")
     sp.set_defaults(func=cmd_compare)
+
+    sp = sub.add_parser("study", help="run a parameter study file: grid, derived values, "
+                                       "metrics, root search, table and figures (docs/study.md)",
+                        epilog="exit status: 0 when every run finished and every search found its "
+                               "root, 1 when any did not, 2 for bad input (nothing runs), 130 when "
+                               "Ctrl-C or SIGTERM stopped it (finished runs are kept; run the same "
+                               "command again to resume)")
+    sp.add_argument("file", help="study YAML file")
+    sp.add_argument("--out", required=True, help="output folder (study.csv, study.json, figures, "
+                                                 "runs/<hash>/)")
+    sp.add_argument("--jobs", type=_positive_int, help="runs at a time in the local pool (default 1)")
+    sp.add_argument("--threads", type=_positive_int,
+                    help="threads per run (default: cores / jobs, or a Dask worker's share)")
+    where = sp.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="run on this Dask distributed scheduler (extra dask; the workers "
+                            "must see --out)")
+    where.add_argument("--local-cluster", type=_positive_int, metavar="N",
+                       help="run on a local Dask cluster of N worker threads (extra dask)")
+    sp.add_argument("--retry-failed", action="store_true",
+                    help="run again the points that failed (invalid, unstable, failed) instead "
+                         "of keeping their rows")
+    sp.set_defaults(func=cmd_study)
 
     sp = sub.add_parser("plot", help="draw the time series and declared figures of a finished run")
     sp.add_argument("dir", help="run folder (holds timeseries.csv, profiles/)")

@@ -16,20 +16,20 @@ import io
 import itertools
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
+import subprocess  # noqa: F401 (tests patch compare.subprocess.Popen)
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 from ibmflow.output.atomic import atomic_path, write_json
+from ibmflow.runner import STOP_GRACE, run_case, run_time  # noqa: F401
+from ibmflow.runner import stop_on_signals as _stop_on_signals
+from ibmflow.runner import threads_per_job as _threads_per_job
+from ibmflow.runner import wait_child as _wait  # noqa: F401
 
 
 class CompareError(ValueError):
@@ -148,43 +148,7 @@ class Run:
     @property
     def run_time(self) -> float:
         """Stepping time without the first step (which compiles or loads the kernels)."""
-        s = self.summary
-        if s.get("ns_per_cell_step") and s.get("steps", 0) > 1:
-            return s["ns_per_cell_step"] * s["ncells"] * (s["steps"] - 1) * 1e-9
-        return float(s.get("wall_time_s", math.nan))
-
-
-def _threads_per_job(jobs: int, threads: int | None) -> int:
-    if threads is not None:
-        return threads
-    return max(1, (os.cpu_count() or 1) // jobs)
-
-
-STOP_GRACE = 30.0  # seconds a child has to save its state after SIGINT before it is killed
-
-
-def _wait(proc, timeout: float | None, stop) -> str:
-    """Wait for ``proc``: '' when it ended, 'timeout', or 'stopped' (``stop`` was set: the child
-    got SIGINT, so it saves a checkpoint, and SIGKILL if it outlasts STOP_GRACE)."""
-    end = None if timeout is None else time.monotonic() + timeout
-    while True:
-        try:
-            proc.wait(timeout=0.2)
-            return ""
-        except subprocess.TimeoutExpired:
-            pass
-        if stop is not None and stop.is_set():
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=STOP_GRACE)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            return "stopped"
-        if end is not None and time.monotonic() > end:
-            proc.kill()
-            proc.wait()
-            return "timeout"
+        return run_time(self.summary)
 
 
 def _execute(run: Run, scene: str, sets: list[str], threads: int, timeout: float | None,
@@ -192,57 +156,10 @@ def _execute(run: Run, scene: str, sets: list[str], threads: int, timeout: float
     if stop is not None and stop.is_set():
         run.status, run.message = "cancelled", "not started: the compare was interrupted"
         return run
-    run.folder.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "ibmflow", "run", scene, "--out", str(run.folder), "--quiet",
-           "--progress", "0", "--threads", str(threads)]
-    for s in sets + [f"{k}={v}" for k, v in run.values.items()]:
-        cmd += ["--set", s]
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
-    with open(run.folder / "log.txt", "w") as log:
-        log.write(" ".join(cmd) + "\n")
-        log.flush()
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-        how = _wait(proc, timeout, stop)
-        run.rc = proc.returncode
-    if how == "timeout":
-        run.status = "timeout"
-        run.message = f"no result within {timeout:g} s (killed)"
-        return run
-    summary = run.folder / "summary.json"
-    if run.rc == 0 and summary.exists():
-        run.summary = json.loads(summary.read_text())
-        run.status = "ok"
-    elif run.rc == 130:
-        run.status = "interrupted"
-        if summary.exists():
-            run.summary = json.loads(summary.read_text())
-            run.message = (f"stopped at step {run.summary.get('steps')}; continue it with "
-                           f"--restart {run.summary.get('checkpoint')}")
-        else:
-            run.message = "stopped before its first step"
-    elif run.rc is not None and run.rc < 0:
-        run.status = "killed"
-        run.message = f"killed by {signal.Signals(-run.rc).name}"
-    else:
-        run.status = {2: "invalid", 3: "unstable"}.get(run.rc, "failed")
-        lines = (run.folder / "log.txt").read_text().strip().splitlines()
-        run.message = lines[-1] if len(lines) > 1 else f"exit status {run.rc}"
+    res = run_case(scene, sets + [f"{k}={v}" for k, v in run.values.items()], run.folder,
+                   threads, timeout, stop)
+    run.status, run.rc, run.summary, run.message = res.status, res.rc, res.summary, res.message
     return run
-
-
-@contextmanager
-def _stop_on_signals(stop):
-    """SIGINT and SIGTERM set ``stop``: runs not started are cancelled, running ones are asked
-    to save their state and end."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
 
 
 def _resolution(run: Run, key: str) -> float:

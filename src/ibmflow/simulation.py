@@ -673,8 +673,11 @@ class ProgressPrinter:
         import threading
 
         def note():
-            self._write("compiling kernels (the first run of this version; later runs load them "
-                        "from the cache)...", newline=True)
+            try:
+                self._write("compiling kernels (the first run of this version; later runs load "
+                            "them from the cache)...", newline=True)
+            except (ValueError, OSError):  # the stream went away with the run
+                pass
 
         self._timer = threading.Timer(2.0, note)
         self._timer.daemon = True
@@ -756,6 +759,8 @@ def run_scene(scene: BaseScene, threads: int | None = None, progress_every: int 
             summary = sim.run()
             ok = sim.interrupted is None
         finally:
+            if printer is not None and printer._timer is not None:
+                printer._timer.cancel()  # also when the run failed before its first step ended
             outputs.close(sim, ok)  # interrupted: the writers write out what they hold
     if sim.interrupted is not None:
         from ibmflow.output.wiring import save_interrupt_checkpoint
