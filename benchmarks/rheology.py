@@ -1,0 +1,102 @@
+"""Cost of the seed's rheology case (ch. 6) per unit strain, and the time step it runs at.
+
+The dispersed suspension: a 12 um box, walls at +-u_wall along x (gamma = u_wall / (H/2)), 400
+glass spheres of 1 um (phi = 0.121), rho_f = 0.996 g/cm^3, mu = 8.5 mPa s, spring-dashpot
+(k_n = 1 N/m, e = 0.9, mu = 0.3) and van der Waals (A = 0.1 zJ, h0 = 0.4 nm), 10 cells per
+diameter (120^3). For each shear rate and thread count it times --steps steps after two warm-up
+steps and prints the dt the scene runs at (what set it), the seconds per step, the steps per
+unit strain 1 / (gamma dt) and the wall seconds per unit strain, with the days a strain of 1
+would take. Run it on a quiet machine, one process at a time:
+
+    python benchmarks/rheology.py [--cells 120] [--steps 5] [--rates 2500,100] [--threads 1,2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+SCENE = {
+    "name": "seed_rheology_dispersed",
+    "domain": {"lengths": ["12 um"] * 3, "cells": None,
+               "boundaries": {"z": {"kind": "wall", "low": {"velocity": [None, 0, 0]},
+                                    "high": {"velocity": [None, 0, 0]}}}},
+    "fluid": {"density": "0.996 g/cm^3", "viscosity": "8.5 mPa s"},
+    "initial": {"kind": "couette"},
+    "particles": {"groups": [{"kind": "random", "count": 400, "radius": "0.5 um",
+                              "density": "2.5 g/cm^3", "seed": 0}]},
+    "interactions": [
+        {"kind": "spring_dashpot", "normal_stiffness": "1 N/m", "restitution": 0.9,
+         "friction": 0.3},
+        {"kind": "van_der_waals", "hamaker": 1.0e-22, "cutoff": "0.4 nm", "outer_range": "20 nm"}],
+    "forcing": None,
+    "time": {"steps": None, "dt": "auto", "cfl": 0.9, "viscous": "explicit"},
+    "reference": {"kind": "shear_rheology"},
+    "output": {"progress": {"every": 0}},
+}
+
+
+def _one(cells: int, rate: float, steps: int, threads: int, forcing: str) -> dict:
+    import copy
+
+    from ibmflow.config.loader import load_scene
+    from ibmflow.simulation import Simulation
+
+    data = copy.deepcopy(SCENE)
+    data["domain"]["cells"] = [cells] * 3
+    u = rate * 6e-6  # gamma = u_wall / (H / 2)
+    data["domain"]["boundaries"]["z"]["low"]["velocity"][0] = -u
+    data["domain"]["boundaries"]["z"]["high"]["velocity"][0] = u
+    data["forcing"] = {"kind": forcing}
+    data["time"]["steps"] = steps + 2
+    sim = Simulation(load_scene(data), threads)
+    for _ in range(2):  # kernels loaded, neighbour lists built
+        sim.step()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+    per_step = (time.perf_counter() - t0) / steps
+    per_strain = 1.0 / (rate * sim.dt)
+    return {"dt": sim.dt, "limit": sim.dt_limit, "s_per_step": per_step,
+            "steps_per_strain": per_strain, "s_per_strain": per_strain * per_step,
+            "substeps": int(getattr(sim.dem, "substeps", 0))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", type=int, default=120)
+    ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--rates", default="2500,100")
+    ap.add_argument("--threads", default="1,2")
+    ap.add_argument("--forcing", default="volume_fraction")
+    ap.add_argument("--child", nargs=3, metavar=("RATE", "THREADS", "FORCING"),
+                    help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child:  # one configuration per process: the thread count is set before numba starts
+        r = _one(a.cells, float(a.child[0]), a.steps, int(a.child[1]), a.child[2])
+        print(json.dumps(r))
+        return
+    print(f"seed rheology, dispersed (400 spheres, phi 0.121), {a.cells}^3 cells, "
+          f"{a.forcing}; uptime: {os.getloadavg()[0]:.2f} load")
+    for rate in (float(x) for x in a.rates.split(",")):
+        for threads in (int(x) for x in a.threads.split(",")):
+            env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+            out = subprocess.run([sys.executable, __file__, "--cells", str(a.cells), "--steps",
+                                  str(a.steps), "--child", str(rate), str(threads), a.forcing],
+                                 capture_output=True, text=True, env=env)
+            if out.returncode != 0:
+                print(f"  {rate:g} 1/s, {threads} thread(s): failed: {out.stderr.strip()[-300:]}")
+                continue
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            print(f"  {rate:6g} 1/s, {threads} thread(s): dt {r['dt']:.3g} s ({r['limit']}), "
+                  f"{r['s_per_step']:.3f} s/step, {r['steps_per_strain']:.3g} steps and "
+                  f"{r['s_per_strain']:.3g} s per unit strain ({r['s_per_strain'] / 86400:.3g} "
+                  f"days), DEM sub-steps per step {r['substeps']}")
+
+
+if __name__ == "__main__":
+    main()
