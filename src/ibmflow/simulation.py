@@ -162,6 +162,9 @@ class Simulation:
             scheme = cls(scene.forcing, self.grid, self.rho)
             self.forcing = ParticleCoupling(scheme, self.particles, self.fluid, self.rho,
                                             scene.gravity, scene.forcing.virtual_mass)
+            if self.dem is not None:  # the DEM holds the step's force: no implicit drag there
+                self.forcing.drag_coefficient[:] = 0.0
+                self.forcing.rotation_coefficient[:] = 0.0
             from ibmflow.diagnostics.windowed import ParticleHistory, group_slices
 
             self.history = ParticleHistory(len(self.particles), group_slices(scene.particles))
