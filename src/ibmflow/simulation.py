@@ -491,15 +491,19 @@ class Simulation:
             i = int(np.argmax(depth / r))
             if depth[i] > 0.5 * r[i]:
                 side = "low" if x[i] < 0.5 * g.lengths[a] else "high"
-                hint = ("; the scene has no contact model, so nothing keeps spheres out of walls: "
-                        "add one under interactions" if not self.scene.interactions else
-                        "; the contact model is too soft for this impact")
+                hint = self._overlap_hint("out of walls")
                 self._fail("particle position",
                            f"particle {i} has gone through the {side} {'xyz'[a]} wall (overlap "
                            f"{depth[i]:.4g} m; its centre is {abs(x[i] - (0 if side == 'low' else g.lengths[a])):.4g} m "
                            f"from it, {'outside' if depth[i] > r[i] else 'inside'} the box, "
                            f"radius {r[i]:.4g} m){hint}",
                            where=f"x = ({', '.join(f'{c:.4g}' for c in st.position[i])}) m")
+
+    def _overlap_hint(self, keeps: str) -> str:
+        if not self.scene.interactions:
+            return (f"; the scene has no contact model, so nothing keeps spheres {keeps}: add one "
+                    f"under interactions")
+        return "; the contact model is too soft for this impact"
 
     def _guard_pairs(self) -> None:
         """Two spheres overlapping by more than half the smaller radius have gone through each
@@ -523,9 +527,7 @@ class Simulation:
         q = int(np.argmax(overlap / rmin))
         if overlap[q] > 0.5 * rmin[q]:
             a, b = int(i[q]), int(j[q])
-            hint = ("; the scene has no contact model, so nothing keeps spheres apart: add one "
-                    "under interactions" if not self.scene.interactions else
-                    "; the contact model is too soft for this impact")
+            hint = self._overlap_hint("apart")
             self._fail("particle position",
                        f"particles {a} and {b} have gone through each other (overlap "
                        f"{overlap[q]:.4g} m, radii {st.radius[a]:.4g} and {st.radius[b]:.4g} m)"

@@ -144,6 +144,64 @@ def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_
             torque[p, d] = ts[d]
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _diagonal(IDX, W, l, c, nx, scale):
+    """(dV/h^3) sum w^2 over marker l's nodes inside the domain: the marker system's diagonal."""
+    dd = scale
+    for a in range(3):
+        s2 = 0.0
+        for e in range(nx):
+            if IDX[l, c, a, e] >= 0:
+                s2 += W[l, c, a, e] * W[l, c, a, e]
+        dd *= s2
+    return dd
+
+
+@nb.njit(cache=True, nogil=True)
+def _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, scale, tol, maxit, buf, d, q, z):
+    """Jacobi-preconditioned CG on one particle's (dV/h^3) W W^T x = b in its local box, from x
+    with residual r (both updated), to |r| <= tol |b|; returns the iterations taken."""
+    nl = x.shape[0]
+    rr = 0.0
+    rz = 0.0
+    for k in range(nl):
+        z[k] = dg[k] * r[k]
+        d[k] = z[k]
+        rr += r[k] * r[k]
+        rz += r[k] * z[k]
+    stop = tol * tol * bb
+    it = 0
+    while rr > stop and rz > 0.0 and it < maxit:
+        buf[:] = 0.0
+        for k in range(nl):
+            l = n0 + k
+            _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                    W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * d[k])
+        dq = 0.0
+        for k in range(nl):
+            l = n0 + k
+            q[k] = _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
+                           W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
+            dq += d[k] * q[k]
+        if dq <= 0.0:
+            break
+        alpha = rz / dq
+        rr = 0.0
+        rzn = 0.0
+        for k in range(nl):
+            x[k] += alpha * d[k]
+            r[k] -= alpha * q[k]
+            z[k] = dg[k] * r[k]
+            rr += r[k] * r[k]
+            rzn += r[k] * z[k]
+        beta = rzn / rz
+        rz = rzn
+        for k in range(nl):
+            d[k] = z[k] + beta * d[k]
+        it += 1
+    return it
+
+
 @nb.njit(**_JIT)
 def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, IDX, W,
                      LOC, dims, nx, h3, tol, maxit, X, warm, force, torque, iters):
@@ -176,14 +234,7 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
                 ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
                 b[k] = ud - _interp(f, IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2],
                                     W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
-                # the diagonal (dV/h^3) sum w^2 over the nodes inside the domain
-                dd = scale
-                for a in range(3):
-                    s2 = 0.0
-                    for e in range(nx):
-                        if IDX[l, c, a, e] >= 0:
-                            s2 += W[l, c, a, e] * W[l, c, a, e]
-                    dd *= s2
+                dd = _diagonal(IDX, W, l, c, nx, scale)
                 dg[k] = 1.0 / dd if dd > 0.0 else 0.0  # a marker with no node inside: no force
                 if dd <= 0.0:
                     b[k] = 0.0
@@ -203,43 +254,7 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
                     l = n0 + k
                     r[k] -= _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
                                     W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
-            rr = 0.0
-            rz = 0.0
-            for k in range(nl):
-                z[k] = dg[k] * r[k]
-                d[k] = z[k]
-                rr += r[k] * r[k]
-                rz += r[k] * z[k]
-            stop = tol * tol * bb
-            it = 0
-            while rr > stop and rz > 0.0 and it < maxit:
-                buf[:] = 0.0
-                for k in range(nl):
-                    l = n0 + k
-                    _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                            W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * d[k])
-                dq = 0.0
-                for k in range(nl):
-                    l = n0 + k
-                    q[k] = _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                                   W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
-                    dq += d[k] * q[k]
-                if dq <= 0.0:
-                    break
-                alpha = rz / dq
-                rr = 0.0
-                rzn = 0.0
-                for k in range(nl):
-                    x[k] += alpha * d[k]
-                    r[k] -= alpha * q[k]
-                    z[k] = dg[k] * r[k]
-                    rr += r[k] * r[k]
-                    rzn += r[k] * z[k]
-                beta = rzn / rz
-                rz = rzn
-                for k in range(nl):
-                    d[k] = z[k] + beta * d[k]
-                it += 1
+            it = _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, scale, tol, maxit, buf, d, q, z)
             most = max(most, it)
             for k in range(nl):
                 l = n0 + k
@@ -298,53 +313,11 @@ def _local_marker_solve(bvec, c, mk_start, IDX, W, LOC, dims, nx, scale, tol, ma
         sc = scale[n0] if nl > 0 else 0.0
         bb = 0.0
         for k in range(nl):
-            l = n0 + k
-            dd = sc
-            for a in range(3):
-                s2 = 0.0
-                for e in range(nx):
-                    if IDX[l, c, a, e] >= 0:
-                        s2 += W[l, c, a, e] * W[l, c, a, e]
-                dd *= s2
+            dd = _diagonal(IDX, W, n0 + k, c, nx, sc)
             dg[k] = 1.0 / dd if dd > 0.0 else 0.0
-            r[k] = bvec[l] if dd > 0.0 else 0.0
+            r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
             bb += r[k] * r[k]
-        rr = 0.0
-        rz = 0.0
-        for k in range(nl):
-            z[k] = dg[k] * r[k]
-            d[k] = z[k]
-            rr += r[k] * r[k]
-            rz += r[k] * z[k]
-        it = 0
-        while rr > tol * tol * bb and rz > 0.0 and it < maxit:
-            buf[:] = 0.0
-            for k in range(nl):
-                l = n0 + k
-                _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                        W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, sc * d[k])
-            dq = 0.0
-            for k in range(nl):
-                l = n0 + k
-                q[k] = _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                               W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
-                dq += d[k] * q[k]
-            if dq <= 0.0:
-                break
-            alpha = rz / dq
-            rr = 0.0
-            rzn = 0.0
-            for k in range(nl):
-                x[k] += alpha * d[k]
-                r[k] -= alpha * q[k]
-                z[k] = dg[k] * r[k]
-                rr += r[k] * r[k]
-                rzn += r[k] * z[k]
-            beta = rzn / rz
-            rz = rzn
-            for k in range(nl):
-                d[k] = z[k] + beta * d[k]
-            it += 1
+        _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, sc, tol, maxit, buf, d, q, z)
         for k in range(nl):
             out[n0 + k] = x[k]
 

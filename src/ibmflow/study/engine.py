@@ -359,12 +359,7 @@ class Engine:
     def write(self, final: bool = False) -> None:
         rows = [self.row(p) for p in self.rows(final)]
         cols = self.columns()
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-        w.writeheader()
-        w.writerows([{k: _cell(r.get(k)) for k in cols} for r in rows])
-        with atomic_path(self.out / "study.csv") as tmp:
-            tmp.write_text(buf.getvalue())
+        _write_csv(self.out / "study.csv", cols, rows)
         data = {"study": str(self.path), "scene": str(self.planner.base),
                 "parameters": self.params, "derived": list(self.study.derive),
                 "metrics": dict(self.study.metrics), "rows": rows}
@@ -384,12 +379,7 @@ class Engine:
         s = self.study.search
         cols = [k for k in self.study.vary if k != s.along] + ["status", "root", "metric", "runs",
                                                                 "message"]
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-        w.writeheader()
-        w.writerows([{k: _cell(r.get(k)) for k in cols} for r in rows])
-        with atomic_path(self.out / "search.csv") as tmp:
-            tmp.write_text(buf.getvalue())
+        _write_csv(self.out / "search.csv", cols, rows)
 
     # --- the loop ---------------------------------------------------------------------------
     def plan(self) -> None:
@@ -525,3 +515,13 @@ def run_study(path: str | Path, out: str | Path, jobs: int | None = None,
         echo(f"study: interrupted: {done} of {len(result.points)} runs finished (kept in "
              f"{out / 'runs'}); resume, running only what is missing, with:\n  {shlex.join(again)}")
     return result
+
+
+def _write_csv(path: Path, cols: list[str], rows: list[dict]) -> None:
+    """A table, one row per dict (missing cells empty), written atomically."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    w.writerows([{k: _cell(r.get(k)) for k in cols} for r in rows])
+    with atomic_path(path) as tmp:
+        tmp.write_text(buf.getvalue())
