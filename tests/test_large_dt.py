@@ -54,9 +54,6 @@ def test_dt_auto_steps_past_the_viscous_limit_and_says_what_set_it():
     (["forcing.kind=volume_fraction"], "volume_fraction forces the fluid outside the implicit"),
     (["forcing.kind=ghost_cell"], "ghost_cell forces the fluid outside the implicit"),
     (["forcing.solver=passes"], "use solver: cg"),
-    (["particles.groups.0.constraint=free",
-      "interactions=[{kind: spring_dashpot, normal_stiffness: 1.0, restitution: 0.9, friction: 0.3}]"],
-     "the DEM holds the hydrodynamic force over its sub-steps"),
 ])
 def test_what_cannot_take_a_large_dt_is_refused_naming_why(sets, says):
     sets = ZH[:1] + ["time.viscous=crank_nicolson", "time.dt=0.01"] + sets
@@ -66,14 +63,19 @@ def test_what_cannot_take_a_large_dt_is_refused_naming_why(sets, says):
     assert "exceeds" in msg and "explicit viscous limit" in msg and says in msg, msg
 
 
-@pytest.mark.parametrize("ratio", [10, 100, 1000])
-def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio):
+CONTACT = "interactions=[{kind: spring_dashpot, normal_stiffness: 1000, restitution: 0.9, friction: 0.3}]"
+
+
+@pytest.mark.parametrize("ratio, dem", [(10, False), (100, False), (1000, False), (100, True)])
+def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio, dem):
     """A free sphere (density ratio 1.5, d = 0.5) at the centre of plane Couette flow (gap 3,
     walls at -+0.075, nu = 100, 16 x 16 x 24 cells) with Crank–Nicolson at dt = 10, 100 and 1000
     relaxation times tau_p = rho_p d^2 / (18 mu), 64 to 6400 x the explicit viscous limit: it
     turns at omega = gamma/2 within 2 % (Stokes; the explicit-dt run at this resolution gives
     0.9866 of it) and does not drift (below 1 % of the wall speed; issue acceptance). Without the
-    implicit drag the update overshoots by dt/tau_p and diverges."""
+    implicit drag the update overshoots by dt/tau_p and diverges. With a contact model the DEM
+    moves the sphere, its sub-steps taking the drag linearised about the step's start: the
+    same answer at 100 tau_p."""
     import numpy as np
 
     base = ["domain.cells=[16,16,24]", "fluid.viscosity=100", "time.steady_tolerance=null",
@@ -81,7 +83,9 @@ def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio):
     tau = 1.5 * 0.5**2 / (18 * 100.0)
     dt = ratio * tau
     sim = Simulation(load_scene(EXAMPLES / "couette_sphere.yaml",
-                                base + [f"time.dt={dt}", f"time.end={60 * dt}"]), 1)
+                                base + [f"time.dt={dt}", f"time.end={60 * dt}"]
+                                + ([CONTACT] if dem else [])), 1)
+    assert (sim.dem is not None) == dem
     w = sim.run()["diagnostics"]["particles"]["windowed"]["particle0"]
     shear = 0.15 / 3.0
     assert w["angular_velocity"]["mean"][1] == pytest.approx(shear / 2, rel=0.02)

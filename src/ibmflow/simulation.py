@@ -162,9 +162,8 @@ class Simulation:
             scheme = cls(scene.forcing, self.grid, self.rho)
             self.forcing = ParticleCoupling(scheme, self.particles, self.fluid, self.rho,
                                             scene.gravity, scene.forcing.virtual_mass)
-            if self.dem is not None:  # the DEM holds the step's force: no implicit drag there
-                self.forcing.drag_coefficient[:] = 0.0
-                self.forcing.rotation_coefficient[:] = 0.0
+            if self.dem is not None:  # the DEM's sub-steps take the implicit drag
+                self.forcing.drag_in_dem = True
             from ibmflow.diagnostics.windowed import ParticleHistory, group_slices
 
             self.history = ParticleHistory(len(self.particles), group_slices(scene.particles))
@@ -185,7 +184,10 @@ class Simulation:
             if self.forcing is not None:
                 v_old = self.particles.velocity.copy()
                 w_old = self.particles.angular_velocity.copy()
-            self.dem.advance(dt, hf, ht)
+            drag = self.forcing if self.forcing is not None and \
+                np.any(self.forcing.drag_coefficient) else None
+            self.dem.advance(dt, hf, ht, *((drag.drag_coefficient, drag.rotation_coefficient)
+                                           if drag is not None else ()))
             if self.forcing is not None:
                 self.forcing.record_acceleration(v_old, w_old, dt)
 

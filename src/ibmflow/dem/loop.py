@@ -203,16 +203,18 @@ def evaluate(pos, vel, omg, radius, invm, P, lengths, periodic, walls, wall_vel,
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext, P,
-           lengths, periodic, walls, wall_vel, wall_hist, cut, fc, tc, vp, wp):
+def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext,
+           relax, P, lengths, periodic, walls, wall_vel, wall_hist, cut, fc, tc, vp, wp):
     """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces.
 
     aext, bext: external linear and angular accelerations, one row per sphere or one for all.
-    Returns the largest squared drift speed."""
-    h = 0.5 * dt
+    relax: the half-step kick of dv/dt = a - gamma v as v <- E v + G a (E = exp(-gamma dt/2),
+    G = (1 - E)/gamma; E = 1, G = dt/2 without drag), columns E, G for translation and for
+    rotation, one row per sphere or one for all. Returns the largest squared drift speed."""
     v2max = 0.0
     nw = walls.shape[0]
     one = aext.shape[0] == 1
+    onerel = relax.shape[0] == 1
     for i in range(pos.shape[0]):
         con = constraint[i]
         if con == 1:
@@ -226,19 +228,21 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
         mi = invm[i]
         ii = invi[i]
         e = 0 if one else i
+        q = 0 if onerel else i
+        ev, gv, ew, gw = relax[q, 0], relax[q, 1], relax[q, 2], relax[q, 3]
         v2 = 0.0
         for a in range(3):
-            ga = h * (fc[i, a] * mi + aext[e, a])
-            ta = h * (tc[i, a] * ii + bext[e, a])
+            ga = gv * (fc[i, a] * mi + aext[e, a])
+            ta = gw * (tc[i, a] * ii + bext[e, a])
             v = vel[i, a]
             w = omg[i, a]
             if close:
-                v = v + ga
-                w = w + ta
+                v = ev * v + ga
+                w = ew * w + ta
                 if con == 2 and a != flow_axis:
                     v = 0.0
-            v = v + ga
-            w = w + ta
+            v = ev * v + ga
+            w = ew * w + ta
             if con == 2 and a != flow_axis:
                 v = 0.0
             vel[i, a] = v
@@ -249,11 +253,11 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
             if periodic[a] and (x < 0.0 or x >= la):
                 x -= la * math.floor(x / la)
             pos[i, a] = x
-            u = v + ga
+            u = ev * v + ga
             if con == 2 and a != flow_axis:
                 u = 0.0
             vp[i, a] = u
-            wp[i, a] = w + ta
+            wp[i, a] = ew * w + ta
         v2max = max(v2max, v2)
         if HAS_MODELS:  # wall forces start the force sums (_wall_forces, inlined)
             fx = fy = fz = tx = ty = tz = 0.0
@@ -287,17 +291,20 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
 
 
 @njit(cache=True)
-def _kick(vel, omg, fc, tc, aext, bext, invm, invi, constraint, flow_axis, half_dt):
+def _kick(vel, omg, fc, tc, aext, bext, relax, invm, invi, constraint, flow_axis):
+    """The closing half kick (``relax`` as in ``_sweep``)."""
     one = aext.shape[0] == 1
+    onerel = relax.shape[0] == 1
     for i in range(vel.shape[0]):
         con = constraint[i]
         if con == 1:
             continue
         e = 0 if one else i
+        q = 0 if onerel else i
         for a in range(3):
-            v = vel[i, a] + half_dt * (fc[i, a] * invm[i] + aext[e, a])
+            v = relax[q, 0] * vel[i, a] + relax[q, 1] * (fc[i, a] * invm[i] + aext[e, a])
             vel[i, a] = 0.0 if (con == 2 and a != flow_axis) else v
-            omg[i, a] = omg[i, a] + half_dt * (tc[i, a] * invi[i] + bext[e, a])
+            omg[i, a] = relax[q, 2] * omg[i, a] + relax[q, 3] * (tc[i, a] * invi[i] + bext[e, a])
 
 
 @njit(cache=True)
@@ -322,7 +329,7 @@ def _permute(a, order):
 
 @njit(cache=True)
 def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, perm, aext,
-            bext, wall_hist, ref_pos, pairs, hist, lengths, periodic, reach):
+            bext, relax, wall_hist, ref_pos, pairs, hist, lengths, periodic, reach):
     """New Verlet list; with ``renumber``, the spheres renumbered in cell order first (so that
     neighbours are near in memory): every per-sphere array is permuted alike, perm (number ->
     particle) with them, and the contact history follows its pairs. Returns the pairs, rows
@@ -348,6 +355,8 @@ def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, p
         _permute(aext, order)
     if bext.shape[0] == n:
         _permute(bext, order)
+    if relax.shape[0] == n:
+        _permute(relax, order)
     if wall_hist.size > 0:
         _permute(wall_hist.reshape((n, wall_hist.size // n)), order)
     ref_pos[:] = x
@@ -356,8 +365,8 @@ def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, p
 
 @njit(cache=True)
 def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, invm, invi,
-            constraint, flow_axis, aext, bext, P, lengths, periodic, walls, wall_vel, pairs, rows,
-            hist, wall_hist, ref_pos, skin, cut, fc, tc, vp, wp, counters, track):
+            constraint, flow_axis, aext, bext, relax, P, lengths, periodic, walls, wall_vel, pairs,
+            rows, hist, wall_hist, ref_pos, skin, cut, fc, tc, vp, wp, counters, track):
     """nsub velocity-Verlet sub-steps of dt; returns the (possibly rebuilt) pairs, rows, history.
 
     The sub-steps run on copies numbered in cell order (x, v, w, fc, tc and the per-sphere
@@ -374,7 +383,7 @@ def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, in
         w[k] = omg_u[perm[k]]
     for step in range(nsub):
         v2max = _sweep(step > 0, dt, x, v, w, radius, invm, invi, constraint, flow_axis,
-                       aext, bext, P, lengths, periodic, walls, wall_vel, wall_hist, cut,
+                       aext, bext, relax, P, lengths, periodic, walls, wall_vel, wall_hist, cut,
                        fc, tc, vp, wp)
         if HAS_MODELS:
             track[0] += dt * math.sqrt(v2max)
@@ -387,13 +396,14 @@ def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, in
                     if renumber:
                         counters[1] = 0
                     pairs, rows, hist = rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm,
-                                                invi, constraint, perm, aext, bext, wall_hist,
+                                                invi, constraint, perm, aext, bext, relax,
+                                                wall_hist,
                                                 ref_pos, pairs, hist, lengths, periodic,
                                                 cut + skin)
                     track[0] = 0.0
             _pair_forces(x, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
                          dt, fc, tc)
-    _kick(v, w, fc, tc, aext, bext, invm, invi, constraint, flow_axis, 0.5 * dt)
+    _kick(v, w, fc, tc, aext, bext, relax, invm, invi, constraint, flow_axis)
     for k in range(n):
         pos_u[perm[k]] = x[k]
         vel_u[perm[k]] = v[k]

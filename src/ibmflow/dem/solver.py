@@ -5,7 +5,8 @@ duration t_c = pi sqrt(m*/k_n) gets ``steps_per_contact`` of them (issue 4), so 
 never shrinks for a stiff contact. With ``max_substeps`` an outer step that needs more sub-steps
 is refused (``SubstepLimitError``), never clamped (``limits.py``). The sub-steps are velocity
 Verlet (kick-drift-kick) with the forces evaluated at velocities predicted to the end of the step
-(see ``loop.py``), the hydrodynamic force and torque held constant over them.
+(see ``loop.py``), the hydrodynamic force and torque held constant over them, or, past the
+particle relaxation time, linearised about the step's start (``advance``'s drag).
 """
 
 from __future__ import annotations
@@ -172,8 +173,34 @@ class DemSolver:
             out.append(np.ascontiguousarray(a))
         return out[0], out[1]
 
-    def advance(self, dt_outer: float, hydro_force=None, hydro_torque=None) -> None:
-        """Advance by dt_outer in equal sub-steps, hydrodynamic force and torque held constant."""
+    def _relaxation(self, dt: float, drag, rotation_drag, fext, text):
+        """The kicks' relaxation factors for a drag linearised about the velocities at the
+        start of the outer step: F(v) = F_n - c (v - v_n), T(w) = T_n - c_r (w - w_n). Over a
+        sub-step's half kick dv/dt = a + gamma v_n - gamma v (gamma = c/m) is integrated exactly
+        (v <- E v + G (a + gamma v_n), E = exp(-gamma dt/2), G = (1 - E)/gamma), so a sphere
+        relaxes to its terminal velocity in any number of sub-steps and never overshoots it.
+        Returns fext, text with c v_n, c_r w_n added, and the factors (one row per sphere)."""
+        s = self.state
+        h = 0.5 * dt
+        cols = []
+        for c, inv, vel in ((drag, self._invm, s.velocity), (rotation_drag, self._invi,
+                                                              s.angular_velocity)):
+            c = np.zeros(len(s)) if c is None else np.asarray(c, dtype=np.float64).reshape(len(s))
+            gam = c * inv
+            e = np.exp(-gam * h)
+            g = np.where(gam > 0, -np.expm1(-gam * h) / np.where(gam > 0, gam, 1.0), h)
+            cols += [e, g]
+            if vel is s.velocity:
+                fext = fext + (c * (inv > 0))[:, None] * vel
+            else:
+                text = text + (c * (inv > 0))[:, None] * vel
+        return fext, text, np.ascontiguousarray(np.stack(cols, axis=1))
+
+    def advance(self, dt_outer: float, hydro_force=None, hydro_torque=None, drag=None,
+                rotation_drag=None) -> None:
+        """Advance by dt_outer in equal sub-steps, hydrodynamic force and torque held constant,
+        or with ``drag`` and ``rotation_drag`` (per sphere, N s/m and N m s) linearised about
+        the velocities the step starts from (``_relaxation``)."""
         s = self.state
         nsub = self.substeps_for(dt_outer)
         if self.max_substeps is not None and nsub > self.max_substeps:
@@ -184,6 +211,13 @@ class DemSolver:
             self.time += dt_outer
             return
         fext, text = self._external(hydro_force, hydro_torque)
+        dt = dt_outer / nsub
+        held_f, held_t = fext, text
+        if drag is None and rotation_drag is None:
+            relax = np.array([[1.0, 0.5 * dt, 1.0, 0.5 * dt]])
+        else:
+            fext, text, relax = self._relaxation(dt, drag, rotation_drag, fext, text)
+            relax = np.ascontiguousarray(relax[self.perm])
         aext, bext = self._accelerations(fext, text)
         if len(aext) > 1:
             aext = aext[self.perm]
@@ -192,9 +226,9 @@ class DemSolver:
         t0 = _time.perf_counter()
         with self._plugins("the DEM loop (numba compile, with its pair function inlined)"):
             self._pairs, self.rows, self.hist = self._mod.advance(
-                nsub, dt_outer / nsub, s.position, s.velocity, s.angular_velocity, self._fc,
+                nsub, dt, s.position, s.velocity, s.angular_velocity, self._fc,
                 self._tc, self.perm, self._x, self._v, self._w, self._ri, self._invmi,
-                self._invii, self._coni, s.flow_axis, aext, bext, self._P, self.lengths,
+                self._invii, self._coni, s.flow_axis, aext, bext, relax, self._P, self.lengths,
                 self.periodic, self.walls, self.wall_velocity, self._pairs, self.rows, self.hist,
                 self.wall_hist, self.ref_pos, self.skin, self.cut, self._fci, self._tci, self._vp,
                 self._wp, self._counters, self._track)
@@ -202,8 +236,8 @@ class DemSolver:
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
         self._advanced = True
-        s.force[:] = self._fc + fext
-        s.torque[:] = self._tc + text
+        s.force[:] = self._fc + held_f
+        s.torque[:] = self._tc + held_t
         self.time += dt_outer
 
     @contextlib.contextmanager
@@ -232,8 +266,8 @@ class DemSolver:
         z = np.zeros((1, 3))
         self._pairs, self.rows, self.hist = self._mod.rebuild(
             True, self._x, self._v, self._w, self._fci, self._tci, self._vp, self._wp, self._ri,
-            self._invmi, self._invii, self._coni, self.perm, z, z, self.wall_hist, self.ref_pos,
-            self._pairs, self.hist, self.lengths, self.periodic, self.cut + self.skin)
+            self._invmi, self._invii, self._coni, self.perm, z, z, np.ones((1, 4)),
+            self.wall_hist, self.ref_pos, self._pairs, self.hist, self.lengths, self.periodic, self.cut + self.skin)
 
     def _evaluate(self, hist, wall_hist, dt) -> None:
         """Forces of the state as it is (numbered copies current) into fc, tc."""

@@ -115,22 +115,11 @@ class ForcingScheme:
 
 def large_dt_refusal(scene) -> str:
     """Why a particle scene with Crank–Nicolson is held to the explicit viscous limit ('' when
-    it is not: a scheme whose forces enter the implicit solve, and no DEM sub-stepping of
-    particles that the hydrodynamic force moves)."""
+    it is not: a scheme whose forces enter the implicit solve; the DEM then sub-steps contacts
+    with the drag linearised about the step's start)."""
     from ibmflow.registry import REGISTRIES
 
     forcing = getattr(scene, "forcing", None)
     if forcing is None or getattr(scene, "particles", None) is None:
         return ""
-    why = REGISTRIES["forcing"].get(forcing.kind).large_dt_refusal(forcing)
-    if why:
-        return why
-    moved = set()
-    for g in scene.particles.groups:
-        for it in getattr(g, "items", None) or [g]:
-            moved.add(getattr(it, "constraint", "free"))
-    if moved & {"free", "lateral_fixed"} and getattr(scene, "interactions", None):
-        return ("the DEM holds the hydrodynamic force over its sub-steps, so contacts inside a "
-                "step past the explicit viscous limit would overshoot; without interactions, "
-                "free particles may step past it")
-    return ""
+    return REGISTRIES["forcing"].get(forcing.kind).large_dt_refusal(forcing)

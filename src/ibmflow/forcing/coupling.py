@@ -4,7 +4,8 @@ Per step: boxes and volume fractions at the particle positions (held over the th
 scheme forces the fluid in every stage through the fluid solver's hooks, and the impulses of the
 step give the hydrodynamic force and torque (see ibmflow.forcing.base for the formula). Without
 contact models the rigid bodies then move here (Newton–Euler, trapezoidal position update);
-with contact models the DEM solver moves them, holding that force over its sub-steps.
+with contact models the DEM solver moves them, holding that force over its sub-steps (past the
+explicit viscous limit with the drag linearised about the step's start, ``DemSolver.advance``).
 
 Light and neutrally buoyant particles: both sides of Newton's law get a virtual-mass term
 C_V rho_f V du_p/dt, implicit on the left, extrapolated from the previous step on the right
@@ -64,6 +65,7 @@ class ParticleCoupling:
         d = 2.0 * state.radius
         self.drag_coefficient = 3.0 * np.pi * mu * d if large else np.zeros(n)
         self.rotation_coefficient = np.pi * mu * d**3 if large else np.zeros(n)
+        self.drag_in_dem = False  # the DEM's sub-steps take the implicit drag (set by the owner)
         if scheme.stage == "pre_projection":
             fluid.incremental_pressure = scheme.incremental_pressure
 
@@ -139,10 +141,11 @@ class ParticleCoupling:
         iv = self.virtual_mass * self.rho_f / st.density * st.inertia
         # Schwarz et al. (2015) eq. 13: (m + C rho_f V) a = F + W + C rho_f V a_prev, with the
         # implicit drag (m + C rho_f V + c dt) a on the left when dt may exceed the relaxation time
+        here = 0.0 if self.drag_in_dem else dt
         acc = (self.hydro_force + weight + mv[:, None] * self._accel) / \
-            (st.mass + mv + self.drag_coefficient * dt)[:, None]
+            (st.mass + mv + self.drag_coefficient * here)[:, None]
         alp = (self.hydro_torque + iv[:, None] * self._alpha) / \
-            (st.inertia + iv + self.rotation_coefficient * dt)[:, None]
+            (st.inertia + iv + self.rotation_coefficient * here)[:, None]
         self.motion_force = st.mass[:, None] * acc - weight
         self.motion_torque = st.inertia[:, None] * alp
 
