@@ -1,8 +1,8 @@
-"""Crank–Nicolson past the explicit viscous limit with particles: direct forcing's marker system
-solved inside the implicit viscous solve keeps a fixed sphere's drag (Zick & Homsy 1982, simple
-cubic array, phi = 0.064) at its explicit-dt value; a free sphere stepped at many relaxation
-times (implicit Stokes drag) turns with the flow; schemes and scenes that cannot are refused,
-naming why."""
+"""Implicit viscous steps past the explicit limit with particles: direct forcing's marker system
+solved inside the implicit viscous solve, with the particles' motion in it, keeps a fixed
+sphere's drag (Zick & Homsy 1982, simple cubic array, phi = 0.064) at its explicit-dt value; a
+free sphere stepped at many relaxation times turns with the flow; a sheared suspension keeps its
+viscosity; schemes that cannot are refused, naming why."""
 
 from __future__ import annotations
 
@@ -32,9 +32,9 @@ def test_fixed_sphere_drag_at_10_and_100_times_the_explicit_viscous_limit():
     times too low past the limit."""
     k_explicit, _, sim = _drag([])
     limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
-    for factor in (10, 100):
-        k, summary, _ = _drag(["time.viscous=crank_nicolson", f"time.dt={factor * 0.9 * limit}"])
-        assert k == pytest.approx(k_explicit, rel=0.01), (factor, k, k_explicit)
+    for mode, factor in (("crank_nicolson", 10), ("crank_nicolson", 100), ("backward_euler", 100)):
+        k, summary, _ = _drag([f"time.viscous={mode}", f"time.dt={factor * 0.9 * limit}"])
+        assert k == pytest.approx(k_explicit, rel=0.01), (mode, factor, k, k_explicit)
         assert summary["steps"] < 1500 / factor  # the large step is taken
 
 
@@ -90,3 +90,59 @@ def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio, dem):
     shear = 0.15 / 3.0
     assert w["angular_velocity"]["mean"][1] == pytest.approx(shear / 2, rel=0.02)
     assert np.linalg.norm(w["velocity"]["mean"]) < 0.01 * 0.075
+
+
+def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1):
+    """The seed's glass spheres (d = 1 um, 2.5 g/cm^3, ch. 6) at random (seed 0), at least
+    0.6 h from the walls, in water-glycerol (0.996 g/cm^3, 8.5 mPa s) sheared at 2500 1/s,
+    spring-dashpot and van der Waals as in the seed, 5 cells per diameter."""
+    u = 2500.0 * box / 2
+    gap = 0.6 * box / cells
+    scene = {
+        "name": "suspension",
+        "domain": {"lengths": [box] * 3, "cells": [cells] * 3,
+                   "boundaries": {"z": {"kind": "wall", "low": {"velocity": [-u, 0, 0]},
+                                        "high": {"velocity": [u, 0, 0]}}}},
+        "fluid": {"density": "0.996 g/cm^3", "viscosity": "8.5 mPa s"},
+        "initial": {"kind": "couette"},
+        "particles": {"groups": [{"kind": "random", "count": count, "radius": "0.5 um",
+                                  "density": "2.5 g/cm^3", "seed": 0,
+                                  "region": {"lower": [0, 0, gap],
+                                             "upper": [box, box, box - gap]}}]},
+        "forcing": {"kind": "direct_forcing", "solver": "cg"},
+        "interactions": [
+            {"kind": "spring_dashpot", "normal_stiffness": "1 N/m", "restitution": 0.9,
+             "friction": 0.3},
+            {"kind": "van_der_waals", "hamaker": 1.0e-22, "cutoff": "0.4 nm",
+             "outer_range": "20 nm"}],
+        "time": {"end": end, "dt": "auto", "cfl": 0.9, "viscous": "explicit"},
+        "averaging": {"start": end / 2},
+        "reference": {"kind": "shear_rheology"},
+    }
+    sim = Simulation(load_scene(scene), threads)
+    if mode != "explicit":
+        scene["time"].update(viscous=mode, dt=factor * 0.9 * sim._viscous_limit)
+        sim = Simulation(load_scene(scene), threads)
+    ref = sim.run()["diagnostics"]["reference"]
+    return ref, sim
+
+
+@pytest.fixture(scope="module")
+def explicit_suspension():
+    return _suspension("explicit", 1, 1e-6)[0]
+
+
+@pytest.mark.parametrize("factor", [10, 100])
+def test_sheared_suspension_past_the_viscous_limit_keeps_its_viscosity(factor,
+                                                                     explicit_suspension):
+    """Six free spheres with contacts and adhesion in the 3 um sheared box (phi = 0.116): mu_r
+    over t = 0.5-1 us with Crank–Nicolson at 10 and 100 x 0.9 of the explicit viscous limit is
+    within 0.5 % of the explicit-dt run's (measured -0.06 % at 9 and 90 x) and steady (spread
+    below 0.5 % of the mean). With the particles' motion outside the marker system (Stokes drag
+    linearised) it oscillated at 9 x, spread 2.4 %, and the 50-sphere suspension blew up near a
+    wall; with the constraint met before the projection, mu_r at 90 x was still 6 % low after
+    50 steps."""
+    ref, sim = _suspension("crank_nicolson", factor, 1e-6)
+    assert sim.step_count < 1300 / factor
+    assert ref["mu_r"] == pytest.approx(explicit_suspension["mu_r"], rel=0.005)
+    assert ref["mu_r_std"] < 0.005 * ref["mu_r"]

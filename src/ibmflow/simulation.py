@@ -116,7 +116,7 @@ class Simulation:
         self._held_viscous = scene.time.viscous == "explicit"  # dt: auto within that limit
         self.dt_limit = ""  # what set the last dt
         self.dt_limits: dict[str, int] = {}  # and how many steps each limit set
-        if self.forcing is not None and scene.time.viscous == "crank_nicolson":
+        if self.forcing is not None and scene.time.viscous != "explicit":
             from ibmflow.forcing.base import large_dt_refusal
 
             why = large_dt_refusal(scene)
@@ -124,7 +124,7 @@ class Simulation:
             if why and scene.time.dt == "auto":
                 import warnings
 
-                warnings.warn(f"time.viscous: crank_nicolson with particles: dt is held to the "
+                warnings.warn(f"time.viscous: {scene.time.viscous} with particles: dt is held to the "
                               f"explicit viscous limit ({scene.time.cfl:g} x "
                               f"{self._viscous_limit:.4g} s): {why}", stacklevel=2)
 
@@ -164,6 +164,7 @@ class Simulation:
                                             scene.gravity, scene.forcing.virtual_mass)
             if self.dem is not None:  # the DEM's sub-steps take the implicit drag
                 self.forcing.drag_in_dem = True
+                self.forcing.contact_force = self.dem.contact_force
             from ibmflow.diagnostics.windowed import ParticleHistory, group_slices
 
             self.history = ParticleHistory(len(self.particles), group_slices(scene.particles))

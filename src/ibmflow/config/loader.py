@@ -462,21 +462,21 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
         grid = Grid(dom.n, dom.lengths, dom.periodic)
         limit = viscous_dt_limit(grid, scene.fluid.nu)
         t = scene.time
-        if (t.viscous == "crank_nicolson" and particles is not None and t.dt != "auto"
+        if (t.viscous != "explicit" and particles is not None and t.dt != "auto"
                 and t.dt > limit and forcing is not None):
             from ibmflow.forcing.base import large_dt_refusal
 
             why = large_dt_refusal(scene)
             if why:
                 errors.append(("time.dt", f"dt = {t.dt:.4g} s exceeds {limit:.4g} s, the explicit "
-                                          f"viscous limit of this grid, up to which Crank–Nicolson "
+                                          f"viscous limit of this grid, up to which {t.viscous} "
                                           f"with particles is accurate here: {why}; lower dt or "
                                           f"use dt: auto"))
         if t.viscous == "explicit" and t.dt != "auto" and t.dt > limit:
             errors.append(("time.dt", f"dt = {t.dt:.4g} s exceeds the explicit viscous stability "
                                       f"limit {limit:.4g} s of RK3 on this grid "
                                       f"(nu dt |lambda_max| <= 2.513, lambda_max of the discrete Laplacian); lower dt or set "
-                                      f"time.viscous: crank_nicolson"))
+                                      f"time.viscous: crank_nicolson or backward_euler"))
     for section in ("initial", "reference"):
         params = getattr(scene, section, None)
         if params is not None:

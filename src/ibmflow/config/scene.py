@@ -152,7 +152,11 @@ class TimeConfig(Model):
     cfl: Annotated[float, Field(gt=0, le=1.0)] = Field(
         0.5, description="with dt: auto, the fraction of the RK3 stability bound used")
     dt_max: Annotated[Time, Field(gt=0)] | None = None
-    viscous: Literal["explicit", "crank_nicolson"] = "explicit"
+    viscous: Literal["explicit", "crank_nicolson", "backward_euler"] = Field(
+        "explicit", description="the viscous term: explicit (RK3), or implicit in each RK stage, "
+                                "crank_nicolson (second order; its stiffest modes decay slowly, "
+                                "alternating, past the explicit limit) or backward_euler (first "
+                                "order, L-stable: they decay at once; the same steady states)")
     steady_tolerance: Annotated[float, Field(gt=0)] | None = Field(
         None, description="stop when max|du/dt| * T_visc / max|u| falls below this "
                           "(T_visc = l^2/nu, l the smallest distance between walls, else the smallest box length)")

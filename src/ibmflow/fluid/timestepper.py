@@ -46,11 +46,15 @@ def viscous_dt_limit(grid: Grid, nu: float) -> float:
     return RK3_REAL_BOUND / (nu * laplacian_spectral_radius(grid))
 
 
+# implicit fraction theta of the viscous term per RK stage (Crank–Nicolson 1/2, backward Euler 1)
+VISCOUS_THETA = {"explicit": 0.0, "crank_nicolson": 0.5, "backward_euler": 1.0}
+
+
 class FluidSolver:
     def __init__(self, grid: Grid, nu: float, viscous: str = "explicit", drive: Drive = Drive(),
                  workers: int = 1):
-        if viscous not in ("explicit", "crank_nicolson"):
-            raise ValueError(f"viscous must be 'explicit' or 'crank_nicolson', got {viscous!r}")
+        if viscous not in VISCOUS_THETA:
+            raise ValueError(f"viscous must be one of {', '.join(VISCOUS_THETA)}, got {viscous!r}")
         self.grid = grid
         self.nu = nu
         self.viscous = viscous
@@ -64,7 +68,8 @@ class FluidSolver:
         kinds = tuple(PERIODIC if per else NEUMANN for per in grid.periodic)
         self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers, line_solve=True)
         self.helmholtz: list[SpectralSolver] = []
-        if viscous == "crank_nicolson":
+        self.theta = VISCOUS_THETA[viscous]  # implicit fraction of the viscous term
+        if viscous != "explicit":
             for c in range(3):
                 kc = tuple(PERIODIC if grid.periodic[a] else
                            (DIRICHLET_FACE if a == c else DIRICHLET_CELL) for a in range(3))
@@ -77,7 +82,7 @@ class FluidSolver:
         self.post_projection_hooks: list = []
         # forcing before the projection sees the last pressure gradient (set by the coupling)
         self.incremental_pressure = False
-        self.stage_cn = 0.0  # Crank–Nicolson's 0.5 nu alpha dt of the stage in progress
+        self.stage_cn = 0.0  # theta nu alpha dt of the stage in progress (the implicit part)
 
     @property
     def velocity(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -107,10 +112,12 @@ class FluidSolver:
                 # constant flow rate: the last mean pressure gradient drives the predictor, so
                 # the implicit viscous term sees it and the correction below tends to zero
                 f[self.drive.axis] = self.mean_pressure_gradient * adt
-            cn = 0.0 if explicit else 0.5 * adt * self.nu
+            # theta scheme per stage: (1 - theta) nu adt L u explicit, theta nu adt L u* implicit
+            cn = 0.0 if explicit else self.theta * adt * self.nu
             self.stage_cn = cn
             ops.momentum_stage(self.u, self.v, self.w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
-                               self.nu if explicit else 0.0, gam * dt, zet * dt, cn,
+                               self.nu if explicit else 0.0, gam * dt, zet * dt,
+                               0.0 if explicit else (1.0 - self.theta) * adt * self.nu,
                                f[0], f[1], f[2])
             g.fill_velocity(self._star)
             incremental = self.incremental_pressure and bool(self.pre_projection_hooks)
@@ -154,6 +161,31 @@ class FluidSolver:
         kinds = self.helmholtz[c].kinds
         return tuple(slice(1, self.grid.cells[a]) if kinds[a] == DIRICHLET_FACE
                      else slice(1, self.grid.cells[a] + 1) for a in range(3))
+
+    def project_copy(self, fields, homogeneous: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """P fields = fields - G (D G)^-1 D fields, the divergence-free part, as new ghosted
+        arrays: with the walls' velocities (the step's own projection, flow-rate shift included)
+        or, ``homogeneous``, with zero boundary values and, where the flow rate is held, zero
+        flow rate (the response to a source)."""
+        g = self.grid
+        dxi, dyi, dzi = (1.0 / h for h in g.spacing)
+        per = np.array(g.periodic)
+        walls = np.zeros((3, 2, 3)) if homogeneous else g.wall_velocity
+        out = tuple(f.copy() for f in fields)
+        for c, f in enumerate(out):
+            ops.fill_ghosts(f, c, per, walls)
+        bulk = self.drive.kind == "bulk_velocity"
+        comp = self.drive.axis if bulk else -1
+        rhs = np.zeros(g.cells)
+        total = ops.divergence(*out, dxi, dyi, dzi, 1.0, rhs, comp)
+        dphi = self.poisson.solve(rhs)
+        shift = [0.0, 0.0, 0.0]
+        if bulk:  # a held flow rate: the response carries none (the mean pressure gradient)
+            shift[comp] = (0.0 if homogeneous else self.drive.value) - total / g.ncells
+        ops.project(*out, dphi, dxi, dyi, dzi, 1.0, per[0], per[1], per[2], *shift, *out)
+        for c, f in enumerate(out):
+            ops.fill_ghosts(f, c, per, walls)
+        return out
 
     def helmholtz_inverse(self, c: int, field: np.ndarray, cn: float) -> None:
         """In place on the interior of component c's ghosted ``field``: (1 - cn L)^-1 with

@@ -60,12 +60,18 @@ class ParticleCoupling:
         # many particle relaxation times: the drag's dependence on the particle's own velocity
         # is then taken implicitly, linearised with Stokes' coefficients 3 pi mu d and pi mu d^3
         # (a backward-Euler relaxation that changes no steady state: F + W = 0 there)
-        large = fluid.viscous == "crank_nicolson" and not scheme.large_dt_refusal(scheme.params)
+        large = fluid.viscous != "explicit" and not scheme.large_dt_refusal(scheme.params)
         mu = rho_f * fluid.nu
         d = 2.0 * state.radius
         self.drag_coefficient = 3.0 * np.pi * mu * d if large else np.zeros(n)
         self.rotation_coefficient = np.pi * mu * d**3 if large else np.zeros(n)
         self.drag_in_dem = False  # the DEM's sub-steps take the implicit drag (set by the owner)
+        # a scheme that solves the particles' motion with its marker system (direct forcing
+        # inside the Crank–Nicolson solve): each stage gets the particles' velocities before
+        # its impulse and their mobilities (``_stage_motion``)
+        self.implicit_motion = large and hasattr(scheme, "stage_motion")
+        self.contact_force = None  # callable: the DEM's last contact force and torque
+        self._dt_prev = 0.0
         if scheme.stage == "pre_projection":
             fluid.incremental_pressure = scheme.incremental_pressure
 
@@ -85,6 +91,9 @@ class ParticleCoupling:
             self._regroup()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
+        self._stage_time = 0.0
+        if self.implicit_motion:
+            self._begin_motion()
         if self._inside_prev is None:  # the first step: the fluid in the particle as it starts
             self._inside_prev = self.inside_momentum()
 
@@ -103,8 +112,56 @@ class ParticleCoupling:
         self._groups = geo.colour_groups(st.position, reach, g.lengths, g.periodic)
         self._grouped_at = st.position.copy()
 
+    def _lagged(self) -> tuple[np.ndarray, np.ndarray]:
+        """The DEM's contact force and torque of its last evaluation (zero without a DEM)."""
+        n = len(self.state)
+        if self.contact_force is None:
+            return np.zeros((n, 3)), np.zeros((n, 3))
+        return self.contact_force()
+
+    def _begin_motion(self) -> None:
+        """The known forces of the step for the stages' implicit particle motion: gravity less
+        buoyancy, the virtual-mass term, the inside-fluid rate of the last step and the DEM's
+        last contact force, with the masses (mass + virtual mass) and the mobility masks."""
+        st = self.state
+        mv = self.virtual_mass * self.rho_f * st.volume
+        iv = self.virtual_mass * self.rho_f / st.density * st.inertia
+        weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
+        fc, tc = self._lagged()
+        lin = ang = 0.0
+        if self._dt_prev > 0.0:
+            lin = self.inside_change[0] / self._dt_prev
+            ang = self.inside_change[1] / self._dt_prev
+        self._ext = (weight + mv[:, None] * self._accel + lin + fc,
+                     iv[:, None] * self._alpha + ang + tc)
+        self._meff = (st.mass + mv, st.inertia + iv)
+        free = np.isin(st.constraint, (FREE, LATERAL_FIXED)).astype(float)
+        moves = np.repeat(free[:, None], 3, axis=1)
+        lateral = st.constraint == LATERAL_FIXED
+        for a in range(3):
+            if a != st.flow_axis:
+                moves[lateral, a] = 0.0
+        self._moves = (moves, free)
+        self._v0 = st.velocity.copy()
+        self._w0 = st.angular_velocity.copy()
+
+    def _stage_motion(self):
+        """Velocities before this stage's impulse (the stages so far, the known forces over the
+        step's time so far) and mobilities rho_f / (m + m_V), rho_f / (I + I_V), zero for
+        velocities that are held."""
+        moves, free = self._moves
+        m, inertia = self._meff
+        ef, et = self._ext
+        t = self._stage_time
+        v = self._v0 + moves * (ef * t - self._stage_force) / m[:, None]
+        w = self._w0 + free[:, None] * (et * t - self._stage_torque) / inertia[:, None]
+        return v, w, moves * (self.rho_f / m)[:, None], free * self.rho_f / inertia
+
     def _hook(self, fields, stage: int, adt: float) -> None:
         self.scheme.begin_stage(stage, adt)
+        if self.implicit_motion:
+            self._stage_time += adt
+            self.scheme.stage_motion = self._stage_motion()
         f, t = self.scheme.apply(fields, self.state, adt, self._groups)
         self.fluid_force_last = f
         self._stage_force += adt * f
@@ -141,13 +198,24 @@ class ParticleCoupling:
         iv = self.virtual_mass * self.rho_f / st.density * st.inertia
         # Schwarz et al. (2015) eq. 13: (m + C rho_f V) a = F + W + C rho_f V a_prev, with the
         # implicit drag (m + C rho_f V + c dt) a on the left when dt may exceed the relaxation time
-        here = 0.0 if self.drag_in_dem else dt
-        acc = (self.hydro_force + weight + mv[:, None] * self._accel) / \
+        # the implicit drag where neither the stages nor the DEM take the particles' motion
+        here = 0.0 if (self.drag_in_dem or self.implicit_motion) else dt
+        fc, tc = self._lagged() if self.implicit_motion else (0.0, 0.0)
+        acc = (self.hydro_force + weight + mv[:, None] * self._accel + fc) / \
             (st.mass + mv + self.drag_coefficient * here)[:, None]
-        alp = (self.hydro_torque + iv[:, None] * self._alpha) / \
+        alp = (self.hydro_torque + iv[:, None] * self._alpha + tc) / \
             (st.inertia + iv + self.rotation_coefficient * here)[:, None]
-        self.motion_force = st.mass[:, None] * acc - weight
-        self.motion_torque = st.inertia[:, None] * alp
+        if self.drag_in_dem and self.implicit_motion:
+            # the DEM relaxes from v_n with the linearised drag c: the held acceleration that
+            # takes it to v_n + acc dt in the step without contacts, a gamma dt / (1 - e^-gamma dt)
+            # (gamma = c/m); the contact force it adds itself, so the lagged one comes off
+            for a, c, mass in ((acc, self.drag_coefficient, st.mass),
+                               (alp, self.rotation_coefficient, st.inertia)):
+                x = c * dt / mass
+                a *= np.where(x > 0, x / -np.expm1(-np.where(x > 0, x, 1.0)), 1.0)[:, None]
+        self.motion_force = st.mass[:, None] * acc - weight - fc
+        self.motion_torque = st.inertia[:, None] * alp - tc
+        self._dt_prev = dt
 
     def move(self, dt: float) -> None:
         """Newton–Euler with the step's hydrodynamic impulse and buoyancy-corrected gravity."""
@@ -182,7 +250,9 @@ class ParticleCoupling:
     def state_dict(self) -> dict:
         d = {"hydro_force": self.hydro_force.copy(), "hydro_torque": self.hydro_torque.copy(),
              "motion_force": self.motion_force.copy(), "motion_torque": self.motion_torque.copy(),
-             "accel": self._accel.copy(), "alpha": self._alpha.copy()}
+             "accel": self._accel.copy(), "alpha": self._alpha.copy(),
+             "dt_prev": np.array(self._dt_prev), "inside_change_lin": self.inside_change[0].copy(),
+             "inside_change_ang": self.inside_change[1].copy()}
         if self._inside_prev is not None:
             d["inside_lin"], d["inside_ang"] = (a.copy() for a in self._inside_prev)
         d.update({f"scheme_{k}": v.copy() for k, v in self.scheme.state_dict().items()})
@@ -195,6 +265,9 @@ class ParticleCoupling:
                           ("accel", "_accel"), ("alpha", "_alpha")):
             if key in d:
                 setattr(self, attr, np.array(d[key]))
+        self._dt_prev = float(d.get("dt_prev", 0.0))
+        if "inside_change_lin" in d:
+            self.inside_change = (np.array(d["inside_change_lin"]), np.array(d["inside_change_ang"]))
         self._inside_prev = ((np.array(d["inside_lin"]), np.array(d["inside_ang"]))
                              if "inside_lin" in d else None)
         self.scheme.load_state_dict({k[len("scheme_"):]: np.array(v) for k, v in d.items()

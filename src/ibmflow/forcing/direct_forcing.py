@@ -342,7 +342,7 @@ class DirectForcing(ForcingScheme):
         tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(
             1e-6, description="cg: relative residual of the marker velocities")
         viscous_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(
-            1e-4, description="cg with time.viscous: crank_nicolson: relative residual of the "
+            1e-3, description="cg with an implicit time.viscous: relative residual of the "
                               "marker velocities in the system coupled through the implicit "
                               "viscous solve (each iteration one Helmholtz solve)")
         max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
@@ -366,6 +366,9 @@ class DirectForcing(ForcingScheme):
         self.last_iterations = 0  # cg: the most iterations any particle needed, last stage
         self._stage, self._adt = 0, 0.0
         self._pending = None
+        # Crank–Nicolson: (V, W, M^-1 per axis, I^-1), the particles' velocities before this
+        # stage's impulse and their mobilities (rho_f over mass), set by the coupling per stage
+        self.stage_motion = None
 
     def update_geometry(self, state, origin, alpha, B) -> None:
         if self._radii is None or not np.array_equal(self._radii, state.radius):
@@ -429,91 +432,178 @@ class DirectForcing(ForcingScheme):
 
     def _implicit(self) -> bool:
         fl = self.fluid_solver
-        return fl is not None and fl.viscous == "crank_nicolson" and self.params.solver == "cg"
+        return fl is not None and fl.viscous != "explicit" and self.params.solver == "cg"
 
     def _apply_implicit(self, fields, state, adt):
-        """Marker forces inside the Crank–Nicolson solve: per component c, find x with
-        S (u* + H^-1 (dV/h^3) S^T x) = U_d, H = 1 - cn L the stage's Helmholtz operator, S the
-        kernel interpolation at every marker of every particle (the no-slip constraint of
-        Taira & Colonius 2007, eq. 12, with the viscous operator exact instead of expanded).
-        S H^-1 S^T is symmetric positive definite: conjugate gradients, each iteration one
-        Helmholtz solve; warm start from the same stage of the last step. The particles are
-        coupled through H^-1, the hydrodynamic interaction of one step."""
+        """Marker forces inside the implicit viscous solve: find the marker impulses x with
+
+            S P (u* + H^-1 P (dV/h^3) S^T x) = R^T (V - M^-1 R x),
+
+        H = 1 - theta nu alpha dt L each component's Helmholtz operator of the stage, P the
+        projection on divergence-free fields (with a held flow rate, on fields that carry none),
+        S the kernel interpolation at every marker of every particle: the no-slip constraint of
+        Taira & Colonius (2007, eq. 12) with the viscous operator exact instead of expanded, met
+        after the step's projection. Met before it instead, the projection's pressure increment
+        moved the markers again, and the next step's forcing relaxed that over tens of steps at
+        100x the explicit limit (a sheared suspension's wall stress 6 % low after 50 steps). The
+        right side is the particles' rigid motion at the end of the stage: ``stage_motion``'s
+        velocity V before this stage's impulse, less that impulse R x (rho_f sum dV x, and its
+        moment) over the particles' masses M (mass and virtual mass; zero mobility for fixed and
+        prescribed particles), as in the implicit coupling of Tschisgale, Kempe & Froehlich
+        (2018, JCP 339, 432). Particle and fluid then agree at the end of each stage whatever
+        dt is against the particle relaxation time, and near walls and neighbours whose
+        resistance no estimate holds. S P H^-1 P S^T + R^T M^-1 R is symmetric positive
+        semi-definite in the marker-volume inner product: flexible conjugate gradients over the
+        three components at once (rotation couples them), each iteration one Helmholtz solve
+        per component and two Poisson solves, preconditioned per particle (its marker system
+        and, by Woodbury, its rigid term); warm start from the same stage of the last step; the
+        best iterate is kept. Without ``stage_motion`` the particles' velocities are held."""
         g, fl = self.grid, self.fluid_solver
         cn = fl.stage_cn
         nx = SUPPORT[self.params.kernel]
         k = self._stage
         warm = adt / self._X_adt[k] if self._X_adt[k] > 0.0 else 0.0
         scale = self.mk_dv / g.cell_volume
+        dvol = self.mk_dv[:, None]
         nm = self.mk_r.size
-        target = np.empty(nm)
-        q = np.empty(nm)
-        tol2 = self.params.viscous_tolerance ** 2
-        most = 0
-        for c in range(3):
-            f = fields[c]
-            ok = np.all(np.any((self.IDX[:, c] >= 0) & (self.W[:, c] != 0.0), axis=2), axis=1)
-
-            # preconditioner: each particle's own marker system M_p = (dV/h^3) S_p S_p^T, the
-            # operator at cn = 0, solved inexactly in its local box (flexible CG outside)
-            mtol = PRECONDITIONER_TOLERANCE
-
-            def precond(rvec):
-                out = np.zeros(nm)
-                _local_marker_solve(rvec, c, self.mk_start, self.IDX, self.W, self.LOC, self.dims,
-                                    nx, scale, mtol, PRECONDITIONER_ITERATIONS, out)
-                return out
-
-            def apply_a(dvec):
-                buf = np.zeros_like(f)
-                _spread_component(buf, c, self.IDX, self.W, nx, scale * dvec)
-                fl.helmholtz_inverse(c, buf, cn)
-                _interp_component(buf, c, self.IDX, self.W, nx, ok, q)
-                return q, buf
-
-            _marker_targets(c, state.velocity, state.angular_velocity, self.mk_start, self.mk_dir,
-                            self.mk_r, target)
-            _interp_component(f, c, self.IDX, self.W, nx, ok, q)
-            b = np.where(ok, target - q, 0.0)
-            bb = float(b @ b)
-            x = np.where(ok, warm * self._X[k][:, c], 0.0)
-            Y = np.zeros_like(f)
-            r = b.copy()
-            if warm != 0.0 and bb > 0.0:
-                qq, F = apply_a(x)
-                r -= qq
-                Y += F
-            z = precond(r)
-            d = z.copy()
-            rr = float(r @ r)
-            rz = float(r @ z)
-            it = 0
-            while rr > tol2 * bb and rz > 0.0 and it < self.params.max_iterations:
-                qq, F = apply_a(d)
-                dq = float(d @ qq)
-                if dq <= 0.0:
-                    break
-                alpha = rz / dq
-                x += alpha * d
-                Y += alpha * F
-                r_old = r.copy()
-                r -= alpha * qq
-                z = precond(r)
-                rzn = float((r - r_old) @ z)  # flexible CG (Polak-Ribiere): z is inexact
-                rr = float(r @ r)
-                d = z + max(rzn / rz, 0.0) * d
-                rz = float(r @ z)
-                it += 1
-            most = max(most, it)
-            f += Y
-            self._X[k][:, c] = x
-        self._X_adt[k] = adt
-        self.last_iterations = most
-        J = self._X[k] * self.mk_dv[:, None]  # marker impulses per unit density
+        n = len(state)
+        starts = self.mk_start[:-1]
+        owner = np.repeat(np.arange(n), np.diff(self.mk_start))
         rvec = self.mk_r[:, None] * self.mk_dir
-        force = np.add.reduceat(J, self.mk_start[:-1], axis=0) if nm else np.zeros((0, 3))
-        torque = np.add.reduceat(np.cross(rvec, J), self.mk_start[:-1], axis=0) if nm else \
-            np.zeros((0, 3))
+        ok = np.stack([np.all(np.any((self.IDX[:, c] >= 0) & (self.W[:, c] != 0.0), axis=2),
+                              axis=1) for c in range(3)], axis=1)
+        motion = self.stage_motion
+        if motion is None:
+            vb, wb = state.velocity, state.angular_velocity
+        else:
+            vb, wb, minv, iinv = motion
+        target = vb[owner] + np.cross(wb[owner], rvec)
+
+        def rigid(x):  # R^T M^-1 R x
+            J = x * dvol
+            P = np.add.reduceat(J, starts, axis=0) * minv
+            L = np.add.reduceat(np.cross(rvec, J), starts, axis=0) * iinv[:, None]
+            return P[owner] + np.cross(L[owner], rvec)
+
+        def dot(a, b):
+            return float(np.sum(dvol * a * b))
+
+        def precond(rv):
+            # each particle's own marker system M_p = (dV/h^3) S_p S_p^T, the operator at
+            # cn = 0 without the rigid term, solved inexactly in its local box (flexible CG)
+            out = np.zeros((nm, 3))
+            col = np.zeros(nm)
+            for c in range(3):
+                col[:] = 0.0
+                _local_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start, self.IDX,
+                                    self.W, self.LOC, self.dims, nx, scale,
+                                    PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, col)
+                out[:, c] = col
+            return out
+
+        if motion is not None and np.any(minv) or motion is not None and np.any(iinv):
+            # the rigid term in the preconditioner too, per particle by Woodbury:
+            # (M + R^T C R)^-1 = M^-1 - Z C (1 + G C)^-1 R M^-1, Z = M^-1 R^T, G = R Z (6 x 6),
+            # C the mobilities; Z from the six rigid motions of every particle at once
+            base = precond
+            mob = np.concatenate([minv, np.repeat(iinv[:, None], 3, axis=1)], axis=1)  # (n, 6)
+
+            def rmat(x):  # R x per particle, (n, 6)
+                J = x * dvol
+                return np.concatenate([np.add.reduceat(J, starts, axis=0),
+                                       np.add.reduceat(np.cross(rvec, J), starts, axis=0)], axis=1)
+
+            Z = []
+            for e in np.eye(3):
+                Z.append(base(np.broadcast_to(e, (nm, 3)).copy()))
+            for e in np.eye(3):
+                Z.append(base(np.cross(e, rvec)))
+            G = np.stack([rmat(z) for z in Z], axis=2)  # G[p, :, k] = R Z_k
+            inv = np.linalg.inv(np.eye(6)[None] + G * mob[:, None, :])
+
+            def precond(rv):
+                z0 = base(rv)
+                y = np.einsum("pij,pj->pi", inv, rmat(z0)) * mob
+                return z0 - sum(Zk * y[owner, k][:, None] for k, Zk in enumerate(Z))
+
+        col = np.empty(nm)
+
+        def apply_a(d):
+            # S P H^-1 P S^T d: spread, its divergence-free part, the implicit viscous
+            # response, the divergence-free part of that at the markers; the field returned
+            # (H^-1 P S^T d) is what the step's own projection then makes divergence-free
+            bufs = []
+            for c in range(3):
+                buf = np.zeros_like(fields[c])
+                _spread_component(buf, c, self.IDX, self.W, nx, scale * d[:, c])
+                bufs.append(buf)
+            bufs = list(fl.project_copy(bufs, homogeneous=True))
+            for c in range(3):
+                fl.helmholtz_inverse(c, bufs[c], cn)
+            seen = fl.project_copy(bufs, homogeneous=True)
+            q = np.empty((nm, 3))
+            for c in range(3):
+                _interp_component(seen[c], c, self.IDX, self.W, nx, ok[:, c], col)
+                q[:, c] = col
+            if motion is not None:
+                q += np.where(ok, rigid(d), 0.0)
+            return q, bufs
+
+        b = np.empty((nm, 3))
+        # the constraint holds after the step's projection: S P (u* + H^-1 P S^T x) = U_d
+        star = fl.project_copy(fields, homogeneous=False)
+        for c in range(3):
+            _interp_component(star[c], c, self.IDX, self.W, nx, ok[:, c], col)
+            b[:, c] = target[:, c] - col
+        b = np.where(ok, b, 0.0)
+        bb = dot(b, b)
+        x = np.where(ok, warm * self._X[k], 0.0)
+        Y = [np.zeros_like(f) for f in fields]
+        r = b.copy()
+        if warm != 0.0 and bb > 0.0:
+            qq, F = apply_a(x)
+            r -= qq
+            for Yc, Fc in zip(Y, F):
+                Yc += Fc
+        z = precond(r)
+        d = z.copy()
+        rr = dot(r, r)
+        rz = dot(r, z)
+        tol2 = self.params.viscous_tolerance ** 2
+        it = 0
+        best = (rr, x.copy())
+        while rr > tol2 * bb and rz > 0.0 and it < self.params.max_iterations:
+            qq, F = apply_a(d)
+            dq = dot(d, qq)
+            if dq <= 0.0:
+                break
+            alpha = rz / dq
+            x += alpha * d
+            for Yc, Fc in zip(Y, F):
+                Yc += alpha * Fc
+            r_old = r.copy()
+            r -= alpha * qq
+            z = precond(r)
+            rzn = dot(r - r_old, z)  # flexible CG (Polak-Ribiere): z is inexact
+            rr = dot(r, r)
+            d = z + max(rzn / rz, 0.0) * d
+            rz = dot(r, z)
+            it += 1
+            if rr < best[0]:
+                best = (rr, x.copy())
+            elif rr > 16.0 * best[0]:
+                break  # the inexact preconditioner lost conjugacy: keep the best iterate
+        if best[0] < rr:  # Y = H^-1 P S^T x is linear in x: one more product gives the best's
+            x = best[1]
+            Y = apply_a(x)[1]
+        for f, Yc in zip(fields, Y):
+            f += Yc
+        self._X[k] = x
+        self._X_adt[k] = adt
+        self.last_iterations = it
+        J = x * dvol  # marker impulses per unit density
+        force = np.add.reduceat(J, starts, axis=0) if nm else np.zeros((0, 3))
+        torque = np.add.reduceat(np.cross(rvec, J), starts, axis=0) if nm else np.zeros((0, 3))
         return self.rho_f * force / adt, self.rho_f * torque / adt
 
     def apply(self, fields, state, adt, groups):
