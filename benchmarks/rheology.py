@@ -9,6 +9,11 @@ unit strain 1 / (gamma dt) and the wall seconds per unit strain, with the days a
 would take. Run it on a quiet machine, one process at a time:
 
     python benchmarks/rheology.py [--cells 120] [--steps 5] [--rates 2500,100] [--threads 1,2]
+        [--forcing volume_fraction] [--viscous explicit] [--dt-factor F]
+
+With ``--viscous crank_nicolson --forcing direct_forcing`` the step may pass the explicit viscous
+limit: ``dt: auto`` then sets it (advective CFL, the particles' surface speed), or
+``--dt-factor F`` sets F times the explicit limit.
 """
 
 from __future__ import annotations
@@ -34,13 +39,15 @@ SCENE = {
          "friction": 0.3},
         {"kind": "van_der_waals", "hamaker": 1.0e-22, "cutoff": "0.4 nm", "outer_range": "20 nm"}],
     "forcing": None,
+    "dem": {"max_substeps": 100000},
     "time": {"steps": None, "dt": "auto", "cfl": 0.9, "viscous": "explicit"},
     "reference": {"kind": "shear_rheology"},
     "output": {"progress": {"every": 0}},
 }
 
 
-def _one(cells: int, rate: float, steps: int, threads: int, forcing: str) -> dict:
+def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscous: str = "explicit",
+         factor: float = 0.0) -> dict:
     import copy
 
     from ibmflow.config.loader import load_scene
@@ -53,7 +60,11 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str) -> dic
     data["domain"]["boundaries"]["z"]["high"]["velocity"][0] = u
     data["forcing"] = {"kind": forcing}
     data["time"]["steps"] = steps + 2
+    data["time"]["viscous"] = viscous
     sim = Simulation(load_scene(data), threads)
+    if factor > 0:
+        data["time"]["dt"] = factor * sim._viscous_limit
+        sim = Simulation(load_scene(data), threads)
     for _ in range(2):  # kernels loaded, neighbour lists built
         sim.step()
     t0 = time.perf_counter()
@@ -63,7 +74,8 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str) -> dic
     per_strain = 1.0 / (rate * sim.dt)
     return {"dt": sim.dt, "limit": sim.dt_limit, "s_per_step": per_step,
             "steps_per_strain": per_strain, "s_per_strain": per_strain * per_step,
-            "substeps": int(getattr(sim.dem, "substeps", 0))}
+            "substeps": int(getattr(sim.dem, "substeps", 0)),
+            "explicit_limit": sim._viscous_limit}
 
 
 def main() -> None:
@@ -73,26 +85,34 @@ def main() -> None:
     ap.add_argument("--rates", default="2500,100")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--forcing", default="volume_fraction")
+    ap.add_argument("--viscous", default="explicit",
+                    choices=["explicit", "crank_nicolson", "backward_euler"])
+    ap.add_argument("--dt-factor", type=float, default=0.0,
+                    help="dt as a multiple of the explicit viscous limit (default: dt auto)")
     ap.add_argument("--child", nargs=3, metavar=("RATE", "THREADS", "FORCING"),
                     help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:  # one configuration per process: the thread count is set before numba starts
-        r = _one(a.cells, float(a.child[0]), a.steps, int(a.child[1]), a.child[2])
+        r = _one(a.cells, float(a.child[0]), a.steps, int(a.child[1]), a.child[2], a.viscous,
+                 a.dt_factor)
         print(json.dumps(r))
         return
     print(f"seed rheology, dispersed (400 spheres, phi 0.121), {a.cells}^3 cells, "
-          f"{a.forcing}; uptime: {os.getloadavg()[0]:.2f} load")
+          f"{a.forcing}, viscous {a.viscous}; load average {os.getloadavg()[0]:.2f}")
     for rate in (float(x) for x in a.rates.split(",")):
         for threads in (int(x) for x in a.threads.split(",")):
             env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
             out = subprocess.run([sys.executable, __file__, "--cells", str(a.cells), "--steps",
-                                  str(a.steps), "--child", str(rate), str(threads), a.forcing],
+                                  str(a.steps), "--viscous", a.viscous, "--dt-factor",
+                                  str(a.dt_factor), "--child", str(rate), str(threads), a.forcing],
                                  capture_output=True, text=True, env=env)
             if out.returncode != 0:
                 print(f"  {rate:g} 1/s, {threads} thread(s): failed: {out.stderr.strip()[-300:]}")
                 continue
             r = json.loads(out.stdout.strip().splitlines()[-1])
-            print(f"  {rate:6g} 1/s, {threads} thread(s): dt {r['dt']:.3g} s ({r['limit']}), "
+            print(f"  {rate:6g} 1/s, {threads} thread(s): dt {r['dt']:.3g} s ({r['limit']}; "
+                  f"{r['dt'] / r['explicit_limit']:.3g} x the explicit viscous limit, "
+                  f"{r['dt'] / 1e-10:.3g} x the seed's 0.1 ns), "
                   f"{r['s_per_step']:.3f} s/step, {r['steps_per_strain']:.3g} steps and "
                   f"{r['s_per_strain']:.3g} s per unit strain ({r['s_per_strain'] / 86400:.3g} "
                   f"days), DEM sub-steps per step {r['substeps']}")

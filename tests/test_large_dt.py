@@ -39,11 +39,18 @@ def test_fixed_sphere_drag_at_10_and_100_times_the_explicit_viscous_limit():
 
 
 def test_dt_auto_steps_past_the_viscous_limit_and_says_what_set_it():
-    sets = ["time.viscous=crank_nicolson", "time.end=100"]
-    sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + sets), 1)
-    dt = sim.choose_dt()
-    assert sim.dt_limit == "advective CFL"
-    assert dt > 10 * viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
+    """dt: auto past the explicit limit: the advective CFL number, at most LARGE_DT_AUTO times
+    the explicit limit (where the marker solve is verified), and the summary says which."""
+    from ibmflow.simulation import LARGE_DT_AUTO
+
+    limit = None
+    for speed, says in ((1.0, "advective CFL"), (1e-4, "implicit marker solve limit")):
+        sets = ["time.viscous=crank_nicolson", "time.end=1e6", f"driving.value={speed}"]
+        sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + sets), 1)
+        limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
+        dt = sim.choose_dt()
+        assert sim.dt_limit == says
+        assert 10 * limit < dt <= LARGE_DT_AUTO * limit * (1 + 1e-12)
     held = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + [
         "time.viscous=explicit", "time.end=100"]), 1)
     held.choose_dt()
@@ -146,3 +153,20 @@ def test_sheared_suspension_past_the_viscous_limit_keeps_its_viscosity(factor,
     assert sim.step_count < 1300 / factor
     assert ref["mu_r"] == pytest.approx(explicit_suspension["mu_r"], rel=0.005)
     assert ref["mu_r_std"] < 0.005 * ref["mu_r"]
+
+
+def test_a_marker_solve_that_fails_stops_the_run_naming_it():
+    """A marker system left far from its constraint (here one iteration allowed) stops the run at
+    once, with the residual, the dt as a multiple of the explicit limit and what to change."""
+    from ibmflow.simulation import InstabilityError
+
+    sets = ZH[:1] + ["time.viscous=crank_nicolson", "time.end=100", "forcing.max_iterations=1",
+                     "forcing.viscous_tolerance=1e-6"]
+    sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", sets), 1)
+    limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
+    sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", sets + [f"time.dt={100 * limit}"]), 1)
+    with pytest.raises(InstabilityError) as exc:
+        sim.run()
+    msg = str(exc.value)
+    assert exc.value.quantity == "marker solve" and exc.value.step == 1, msg
+    assert "relative residual" in msg and "x the explicit viscous limit" in msg, msg

@@ -26,6 +26,12 @@ from ibmflow.particles.state import FIXED
 from ibmflow.registry import REGISTRIES
 
 
+# dt: auto with particles inside an implicit viscous solve: at most this many times the explicit
+# viscous limit, as far as it is verified (a sheared suspension's viscosity within 0.2 % of the
+# explicit-dt one at 1000x and 3000x, 3.3 % above it at 10^4 x; docs/forcing.md)
+LARGE_DT_AUTO = 1000.0
+
+
 class InstabilityError(RuntimeError):
     """The run went unstable; the message names the quantity, where and the step."""
 
@@ -240,6 +246,10 @@ class Simulation:
                     rate = max(rate, 1.0 / math.sqrt(hmin / amax))
             dt, why = (t.cfl * RK3_IMAG_BOUND / rate, "advective CFL") if rate > 0 else \
                 (math.inf, "")
+            if not self._held_viscous and self.forcing is not None and \
+                    LARGE_DT_AUTO * self._viscous_limit < dt:
+                # particles inside the implicit solve: as far past the explicit limit as verified
+                dt, why = LARGE_DT_AUTO * self._viscous_limit, "implicit marker solve limit"
             if self._held_viscous and t.cfl * self._viscous_limit < dt:
                 # explicit diffusion, or a forcing that Crank–Nicolson holds to that limit
                 dt, why = t.cfl * self._viscous_limit, "explicit viscous limit"
@@ -453,6 +463,12 @@ class Simulation:
             if self.guard.keep_last_good:
                 self._keep_last_good()
             return
+        failed = getattr(self.forcing.scheme, "solve_failure", None) if self.forcing else None
+        if failed is not None and failed():
+            ratio = self.dt / self._viscous_limit
+            self._fail("marker solve", f"{failed()} at dt = {self.dt:.4g} s, {ratio:.3g} x the "
+                                       f"explicit viscous limit; lower time.dt or use dt: auto "
+                                       f"(at most {LARGE_DT_AUTO:g} x that limit)")
         speeds, div, finite = guard_scan(self.fluid.velocity, self.grid.spacing)
         if not finite:
             self._fail("velocity", "non-finite velocity", where=self._where_nonfinite())

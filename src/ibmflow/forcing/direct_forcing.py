@@ -32,6 +32,8 @@ _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 # relative residual in at most this many Jacobi-PCG iterations
 PRECONDITIONER_TOLERANCE = 1e-1
 PRECONDITIONER_ITERATIONS = 16
+# implicit solve: a marker system left above this relative residual has failed (it stops the run)
+MARKER_FAILURE = 0.1
 
 
 def sphere_markers(n: int) -> np.ndarray:
@@ -369,6 +371,15 @@ class DirectForcing(ForcingScheme):
         # Crank–Nicolson: (V, W, M^-1 per axis, I^-1), the particles' velocities before this
         # stage's impulse and their mobilities (rho_f over mass), set by the coupling per stage
         self.stage_motion = None
+        self.step_residual = 0.0  # implicit solve: the largest relative residual of the step
+
+    def solve_failure(self) -> str:
+        """Why the last step's marker solve failed ('' if it did not)."""
+        if not self._implicit() or self.step_residual <= MARKER_FAILURE:
+            return ""
+        return (f"the marker system inside the implicit viscous solve ended at relative residual "
+                f"{self.step_residual:.3g} (tolerance {self.params.viscous_tolerance:g}, failure "
+                f"above {MARKER_FAILURE:g}; max_iterations {self.params.max_iterations})")
 
     def update_geometry(self, state, origin, alpha, B) -> None:
         if self._radii is None or not np.array_equal(self._radii, state.radius):
@@ -589,13 +600,13 @@ class DirectForcing(ForcingScheme):
             d = z + max(rzn / rz, 0.0) * d
             rz = dot(r, z)
             it += 1
-            if rr < best[0]:
+            if rr < best[0]:  # the residual of CG is not monotone: keep the best iterate
                 best = (rr, x.copy())
-            elif rr > 16.0 * best[0]:
-                break  # the inexact preconditioner lost conjugacy: keep the best iterate
         if best[0] < rr:  # Y = H^-1 P S^T x is linear in x: one more product gives the best's
-            x = best[1]
+            rr, x = best
             Y = apply_a(x)[1]
+        res = (rr / bb) ** 0.5 if bb > 0.0 else 0.0
+        self.step_residual = max(self.step_residual, res) if k > 0 else res
         for f, Yc in zip(fields, Y):
             f += Yc
         self._X[k] = x
