@@ -82,6 +82,9 @@ def _print_summary(summary: dict, out: Path) -> None:
     diag = summary["diagnostics"]
     if "max_divergence" in diag:
         print(f"  max divergence {diag['max_divergence']:.3e} 1/s, kinetic energy {diag['kinetic_energy']:.6g} m^2/s^2")
+    for st in diag.get("stages", []):
+        print(f"  stage {st['name']}: t = {st['start']:.6g} .. {st['end']:.6g} s, {st['steps']} "
+              f"steps, ended by {st['ended_by']}")
     part = diag.get("particles") or {}
     if "coordination_number" in part:
         line = (f"  particles {part['count']}: packing fraction {part['packing_fraction']:.4f}, "

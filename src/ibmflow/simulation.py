@@ -91,6 +91,7 @@ class Simulation:
         self.fluid = self.particles = self.forcing = self.dem = None
         self.history = None
         self.wall_history = None  # per-step wall stresses, for the references that ask for them
+        self.gravity_now = np.array(scene.gravity, float)  # the stage's (ibmflow.stages)
         self.rho = self.nu = 0.0
         if scene.fluid is not None:
             self._build_fluid(scene)
@@ -120,6 +121,9 @@ class Simulation:
         self.last_cfl = 0.0
         self._start_rate: float | None = None  # sum max|u_i|/h_i of the field a step starts from
         self._held_viscous = scene.time.viscous == "explicit"  # dt: auto within that limit
+        from ibmflow.stages import StageController
+
+        self.stages = StageController(self)
         self.dt_limit = ""  # what set the last dt
         self.dt_limits: dict[str, int] = {}  # and how many steps each limit set
         if self.forcing is not None and scene.time.viscous != "explicit":
@@ -239,7 +243,7 @@ class Simulation:
                 rate = max(rate, float(np.max(surface, initial=0.0)) * 3.0 / hmin)
                 acc = np.linalg.norm(self.forcing._accel, axis=1)
                 free = st.constraint != FIXED
-                g = float(np.linalg.norm(self.scene.gravity))
+                g = float(np.linalg.norm(self.gravity_now))
                 buoy = g * np.abs(1.0 - self.rho / st.density)
                 amax = float(np.max(np.maximum(acc, buoy)[free], initial=0.0))
                 if amax > 0:
@@ -256,15 +260,20 @@ class Simulation:
             if t.dt_max is not None and t.dt_max < dt:
                 dt, why = t.dt_max, "time.dt_max"
             if not math.isfinite(dt):
-                dt, why = (t.end or 1.0) / 100.0, "time.end / 100 (no velocity scale)"
+                span = t.end or min((s.duration for s in self.scene.stages if s.duration),
+                                    default=1.0)
+                dt, why = span / 100.0, "time.end / 100 (no velocity scale)"
+        ends = [(self.stages.left(), "stage end")]
         if t.end is not None:
-            left = t.end - self.time
+            ends.append((t.end - self.time, "time.end"))
+        left, what = min(ends)
+        if math.isfinite(left):
             if left <= dt * (1 + 1e-12):
-                dt, why = left, "time.end"
+                dt, why = left, what
             elif left < 2 * dt and self.history is not None:
                 # particles: two equal steps rather than a full one and a sliver, whose impulse
                 # would carry the lagged terms of the step before into the windowed means
-                dt, why = 0.5 * left, "time.end (two equal last steps)"
+                dt, why = 0.5 * left, f"{what} (two equal last steps)"
         self.dt_limit = why
         self.dt_limits[why] = self.dt_limits.get(why, 0) + 1
         return dt
@@ -278,6 +287,9 @@ class Simulation:
             self.stop_reason = f"interrupted ({self.interrupted})"
             return True
         t = self.scene.time
+        if self.stages.done:
+            self.stop_reason = "stages"
+            return True
         if t.steps is not None and self.step_count >= t.steps:
             self.stop_reason = "steps"
             return True
@@ -316,6 +328,7 @@ class Simulation:
         if self.wall_history is not None:
             self.wall_history.record(self.time, dt, self.fluid.velocity)
         self._guard()
+        self.stages.after_step()
 
     def run(self) -> dict:
         steady_every = 10
@@ -343,7 +356,7 @@ class Simulation:
     # --- state (checkpoints, restart, last good state) -----------------------------------------
     def _state_views(self) -> dict:
         """The state as live arrays where possible: everything a bitwise restart needs (fields,
-        time-stepper state, particles, contact history, coupling, RNG, step and time)."""
+        time-stepper state, particles, contact history, coupling, stage, step and time)."""
         d = {"step": np.int64(self.step_count), "time": np.float64(self.time),
              "dt": np.float64(self.dt), "steady_rate": np.float64(self.steady_rate),
              "last_cfl": np.float64(self.last_cfl)}
@@ -363,11 +376,7 @@ class Simulation:
             d["history/rows"] = self.history.rows
         if self.wall_history is not None:
             d["history/wall_rows"] = self.wall_history.rows
-        rng = getattr(self, "rng", None)
-        if isinstance(rng, np.random.Generator):
-            import json
-
-            d["rng/state"] = json.dumps(rng.bit_generator.state)
+        d.update(self.stages.state_dict())
         return d
 
     def state_dict(self) -> dict:
@@ -418,11 +427,8 @@ class Simulation:
         self.step_count, self.time = int(d["step"]), float(d["time"])
         self.dt, self.steady_rate = float(d["dt"]), float(d["steady_rate"])
         self.last_cfl = float(d.get("last_cfl", 0.0))
+        self.stages.load_state_dict(d)
         self._start_rate = None
-        if "rng/state" in d:
-            import json
-
-            self.rng.bit_generator.state = json.loads(str(d["rng/state"]))
         self._last_good = None
 
     def _keep_last_good(self) -> None:
@@ -639,15 +645,22 @@ class Simulation:
             if self.forcing is not None:
                 out["particles"]["last_step"] = {"hydro_force": self.forcing.hydro_force,
                                                  "hydro_torque": self.forcing.hydro_torque}
-                out["particles"]["windowed"] = self.history.statistics(self.scene.averaging)
+                out["particles"]["windowed"] = self.history.statistics(self.averaging)
             if self.dem is not None:
                 out["particles"]["dem_substeps"] = int(getattr(self.dem, "substeps", 0))
                 out["particles"].update(self.dem.summary())  # energies, contacts, packing
+        if self.stages.active:
+            out["stages"] = self.stages.summary()
         ref = getattr(self.scene, "reference", None)
         if ref is not None:
             out["reference"] = {"kind": ref.kind,
                                 **REGISTRIES["reference"].get(ref.kind).evaluate(ref, self)}
         return out
+
+    @property
+    def averaging(self):
+        """The window of the windowed means (with stages, of the last stage)."""
+        return self.stages.averaging(self.scene.averaging)
 
     def summary(self) -> dict:
         wall = _time.perf_counter() - self.watch.started
@@ -738,8 +751,11 @@ class ProgressPrinter:
         frac = 0.0
         if t.steps:
             frac = (sim.step_count - step0) / max(t.steps - step0, 1)
-        if t.end:
-            frac = max(frac, (sim.time - time0) / max(t.end - time0, 1e-300))
+        end = t.end
+        if end is None and sim.stages.active and all(s.duration for s in sim.scene.stages):
+            end = sum(s.duration for s in sim.scene.stages)  # at most, with until criteria
+        if end:
+            frac = max(frac, (sim.time - time0) / max(end - time0, 1e-300))
         eta = elapsed * (1 - frac) / frac if frac > 0 else math.inf
         note = ""
         tol = t.steady_tolerance
@@ -753,7 +769,8 @@ class ProgressPrinter:
         div = f"div {sim.fluid.max_divergence():.2e}  " if sim.fluid is not None else ""
         pct = f" ({100 * frac:5.1f} %)" if frac > 0 else ""
         eta_s = f"{eta:6.1f} s{note}" if math.isfinite(eta) else "   n/a"
-        return (f"step {sim.step_count:7d}  t {sim.time:.4e} s{pct}  dt {sim.dt:.3e} s  {div}"
+        stage = f"  [{sim.stages.stage.name}]" if sim.stages.active else ""
+        return (f"step {sim.step_count:7d}{stage}  t {sim.time:.4e} s{pct}  dt {sim.dt:.3e} s  {div}"
                 f"cfl {getattr(sim, 'last_cfl', 0):.3f}  {rate:7.1f} steps/s  ETA {eta_s}")
 
 

@@ -410,6 +410,33 @@ def _has_prescribed(particles) -> bool:
     return False
 
 
+def _stage_errors(scene: BaseScene, particles) -> list[tuple[str, str]]:
+    """A stage's walls must be the domain's walls, sliding along themselves; a criterion on
+    particles needs particles."""
+    errors = []
+    dom = scene.domain
+    for i, st in enumerate(scene.stages):
+        for ax, w in st.walls.items():
+            a = "xyz".index(ax)
+            if dom.periodic[a]:
+                errors.append((f"stages.{i}.walls.{ax}", f"axis {ax} is periodic in this domain; "
+                               f"a stage can set the velocity of walls only ("
+                               f"{', '.join(x for x, p in zip('xyz', dom.periodic) if not p) or 'none here'})"))
+                continue
+            for side in ("low", "high"):
+                ws = getattr(w, side)
+                if ws is not None and ws.velocity[a] != 0.0:
+                    errors.append((f"stages.{i}.walls.{ax}.{side}.velocity", "the wall-normal "
+                                   "component must be 0 (walls do not move through the fluid)"))
+        if st.until is not None and particles is None:
+            errors.append((f"stages.{i}.until.quantity", f"{st.until.quantity} needs particles"))
+    names = [st.name for st in scene.stages]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            errors.append((f"stages.{i}.name", f"stage name {n!r} is used twice"))
+    return errors
+
+
 def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
     """Checks that span sections (each returns field path and message)."""
     from ibmflow.config.resources import memory_errors
@@ -429,6 +456,7 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
         if scene.fluid is None:
             errors.append(("driving", "driving needs a fluid section"))
     particles = getattr(scene, "particles", None)
+    errors += _stage_errors(scene, particles)
     forcing = getattr(scene, "forcing", None)
     interactions = getattr(scene, "interactions", [])
     state, built = None, True  # the spheres, built once for the checks that need them

@@ -15,6 +15,7 @@ from pydantic import BeforeValidator, Field, create_model, field_validator, mode
 from ibmflow.config.base import (Acceleration, Density, Length, Model, PressureGradient, Time,
                                  Velocity, Viscosity)
 from ibmflow.config.particles import ParticlesConfig
+from ibmflow.config.stages import Stage
 from ibmflow.config.output import Output
 from ibmflow.registry import REGISTRIES
 
@@ -161,11 +162,6 @@ class TimeConfig(Model):
         None, description="stop when max|du/dt| * T_visc / max|u| falls below this "
                           "(T_visc = l^2/nu, l the smallest distance between walls, else the smallest box length)")
 
-    @model_validator(mode="after")
-    def _stop(self) -> "TimeConfig":
-        if self.end is None and self.steps is None:
-            raise ValueError("give end (simulated time) or steps")
-        return self
 
 
 class DemConfig(Model):
@@ -205,7 +201,17 @@ class BaseScene(Model):
     gravity: tuple[Acceleration, Acceleration, Acceleration] = (0.0, 0.0, 0.0)
     dem: DemConfig = DemConfig()
     averaging: Averaging = Field(Averaging(), description="the window of the windowed means "
-                                 "(particle force, torque and motion; the references)")
+                                 "(particle force, torque and motion; the references); with "
+                                 "stages, a fraction is of the last stage")
+    stages: list[Stage] = Field([], description=(
+        "a protocol: stages run in order, each with its own walls, gravity and end; the run "
+        "ends after the last (time.end and time.steps, if given, bound the whole run)"))
+
+    @model_validator(mode="after")
+    def _stop(self) -> "BaseScene":
+        if self.time.end is None and self.time.steps is None and not self.stages:
+            raise ValueError("time: give end (simulated time) or steps")
+        return self
 
 
 def _union(registry: str, default: Any = ...) -> Any:

@@ -48,7 +48,7 @@ def _single_particle(scene) -> list[tuple[str, str]]:
 def _windowed(sim, quantity: str) -> tuple[np.ndarray, np.ndarray, dict]:
     """Mean and std over the scene's averaging window of ``quantity`` summed over the tracks
     (particles, or group means times their size), and the window."""
-    stats = sim.history.statistics(sim.scene.averaging)
+    stats = sim.history.statistics(sim.averaging)
     if not stats["window"]["steps"]:
         raise ValueError("the averaging window holds no step: shorten averaging.start")
     mean, var = np.zeros(3), np.zeros(3)
@@ -204,7 +204,7 @@ class DuctLiftReference:
         u_bulk = sim.scene.driving.value - u_wall
         u_max = rectangular_duct_figures(La, Lb)["umax_over_ubulk"] * u_bulk
         rho, mu = sim.scene.fluid.density, sim.scene.fluid.viscosity
-        stats = sim.history.statistics(sim.scene.averaging)
+        stats = sim.history.statistics(sim.averaging)
         out = {"window": stats["window"], "u_max": u_max, "u_bulk": u_bulk,
                "reynolds_max": rho * u_max * d_h / mu, "reynolds_bulk": rho * u_bulk * d_h / mu,
                "position": st.position[0].tolist(), "d_over_dh": d / d_h}
@@ -255,7 +255,7 @@ class SettlingSphereReference:
         st = sim.particles
         g = np.asarray(sim.scene.gravity, float)
         e = g / np.linalg.norm(g)
-        stats = sim.history.statistics(sim.scene.averaging)
+        stats = sim.history.statistics(sim.averaging)
         out = {"window": stats["window"]}
         if stats["window"]["steps"] == 0:
             return out
@@ -327,7 +327,7 @@ class ShearRheologyReference:
         kd = krieger_dougherty(phi, params.phi_max, params.intrinsic_viscosity)
         out = {"shear_rate": shear, "phi": phi, "mu_r_krieger_dougherty": kd,
                "mu_r_einstein": 1.0 + 2.5 * phi}
-        mask = hist.window(sim.scene.averaging)
+        mask = hist.window(sim.averaging)
         if not np.any(mask):
             out["window"] = {"steps": 0}
             return out
