@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from ibmflow.config.loader import load_scene
+from ibmflow.registry import REGISTRIES
 from ibmflow.study.config import Grid
 from ibmflow.study.engine import scene_value
 from ibmflow.study.expr import ExprError, parse
@@ -364,4 +366,46 @@ def test_the_documented_study_plans_as_described(tmp_path):
     assert p.derived["driving.value"] == pytest.approx(0.957904, rel=1e-5)
     assert p.derived["particles.groups.0.items.0.position.2"] == pytest.approx(6e-6)
     assert sum(q.origins == ["grid", "search"] for q in engine.points.values()) == 4
+    assert not (tmp_path / "out").exists()
+
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+
+
+@pytest.mark.parametrize("name, grid, searches, radius, cells", [
+    ("seed_lift.yaml", 54, 9, 0.625e-6, (80, 80, 80)),
+    ("seed_lift_large.yaml", 54, 9, 0.875e-6, (80, 57, 57)),
+    ("seed_lift_coarse.yaml", 9, 3, 0.625e-6, (40, 40, 40)),
+])
+def test_the_seed_lift_studies_plan_the_seed_s_case(tmp_path, name, grid, searches, radius, cells):
+    """studies/seed_lift*.yaml: Re from u_max and D_h (seed eq. 5; Re 20 gives duct_lift's own
+    bulk velocity, u_max = 2.09626 u_bulk), the sphere of the seed's size at z/h on the line to
+    the middle of the top wall, 10 (coarse: 5) cells per diameter, every scheme; planned without
+    running anything, every point's scene valid."""
+    from ibmflow.study.config import load_study
+    from ibmflow.study.engine import Engine, Planner
+
+    path = STUDIES / name
+    study, exprs, constants = load_study(path)
+    engine = Engine(path, tmp_path / "out", study, Planner(path, study, exprs, constants), None,
+                    False, print)
+    engine.plan()
+    assert len(engine.grid) == grid and len(engine.combos) == searches
+    kinds = {p.params["forcing.kind"] for p in engine.grid}
+    assert kinds == set(REGISTRIES["forcing"].names())
+    for p in engine.grid:
+        d = p.derived
+        re = p.params["Re"]
+        assert d["u_max"] * 0.998e3 * 10e-6 / 1.002e-3 == pytest.approx(re, rel=1e-9)
+        assert d["driving.value"] * 2.09626 == pytest.approx(d["u_max"], rel=1e-12)
+        assert d["particles.groups.0.items.0.radius"] == pytest.approx(radius, rel=1e-12)
+        assert d["particles.groups.0.items.0.position.2"] == pytest.approx(
+            5e-6 * (1 + p.params["z_over_h"]), rel=1e-12)
+    p = next(q for q in engine.grid if q.params["Re"] == 20)
+    assert p.derived["driving.value"] == pytest.approx(0.957904, rel=1e-5)
+    scene = load_scene(EXAMPLES / "duct_lift.yaml", p.sets)
+    assert tuple(scene.domain.cells) == cells
+    per_d = 2 * scene.particles.groups[0].items[0].radius * cells[1] / scene.domain.lengths[1]
+    assert per_d == pytest.approx(5 if "coarse" in name else 10, rel=0.01)
+    assert scene.domain.lengths[0] == pytest.approx(16 * radius, rel=1e-9)  # 8 d long
     assert not (tmp_path / "out").exists()

@@ -414,6 +414,8 @@ def _stage_errors(scene: BaseScene, particles) -> list[tuple[str, str]]:
     """A stage's walls must be the domain's walls, sliding along themselves; a criterion on
     particles needs particles."""
     errors = []
+    if scene.time.end is None and scene.time.steps is None and not scene.stages:
+        errors.append(("time", "give end (simulated time) or steps (or stages, each with its end)"))
     dom = scene.domain
     for i, st in enumerate(scene.stages):
         for ax, w in st.walls.items():

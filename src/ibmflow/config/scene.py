@@ -207,12 +207,6 @@ class BaseScene(Model):
         "a protocol: stages run in order, each with its own walls, gravity and end; the run "
         "ends after the last (time.end and time.steps, if given, bound the whole run)"))
 
-    @model_validator(mode="after")
-    def _stop(self) -> "BaseScene":
-        if self.time.end is None and self.time.steps is None and not self.stages:
-            raise ValueError("time: give end (simulated time) or steps")
-        return self
-
 
 def _union(registry: str, default: Any = ...) -> Any:
     models = REGISTRIES[registry].params_models()
