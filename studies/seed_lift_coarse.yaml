@@ -33,6 +33,7 @@ search:
   along: z_over_h
   bracket: [0.4, 0.8]
   tolerance: 0.02
-  max_runs: 6
+  metric_tolerance: 0.02   # |f_L| within its noise at 5 cells per diameter
+  max_runs: 8
 figures:
   - {x: z_over_h, y: f_L, lines: forcing.kind, error: f_L_std, name: lift_profile}

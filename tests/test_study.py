@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from ibmflow.config.loader import load_scene
+from ibmflow.config.loader import ConfigError, load_scene
 from ibmflow.registry import REGISTRIES
 from ibmflow.study.config import Grid
 from ibmflow.study.engine import scene_value
@@ -409,3 +409,51 @@ def test_the_seed_lift_studies_plan_the_seed_s_case(tmp_path, name, grid, search
     assert per_d == pytest.approx(5 if "coarse" in name else 10, rel=0.01)
     assert scene.domain.lengths[0] == pytest.approx(16 * radius, rel=1e-9)  # 8 d long
     assert not (tmp_path / "out").exists()
+
+
+def test_the_seed_rheology_studies_plan_the_seed_s_case(tmp_path):
+    """studies/seed_rheology.yaml: 400 and 338 spheres at 10-2500 1/s, walls at -+gamma H/2
+    (gamma = u_wall / (H/2)), a shear stage of strain 0.5 after the rest; every point's scene
+    valid. The aggregates' study needs its dry packing first and says so, naming the field."""
+    from ibmflow.study.config import load_study
+    from ibmflow.study.engine import Engine, Planner
+
+    path = STUDIES / "seed_rheology.yaml"
+    study, exprs, constants = load_study(path)
+    engine = Engine(path, tmp_path / "out", study, Planner(path, study, exprs, constants), None,
+                    False, print)
+    engine.plan()
+    assert len(engine.grid) == 10
+    for p in engine.grid:
+        scene = load_scene(EXAMPLES / "seed_rheology.yaml", p.sets)
+        walls = scene.domain.boundaries.z
+        gamma = (walls.high.velocity[0] - walls.low.velocity[0]) / scene.domain.lengths[2]
+        assert gamma == pytest.approx(p.params["shear_rate"], rel=1e-12)
+        assert scene.stages[1].duration * gamma == pytest.approx(0.5, rel=1e-12)
+        assert scene.particles.groups[0].count == p.params["particles.groups.0.count"]
+    path = STUDIES / "seed_rheology_aggregates.yaml"
+    study, exprs, constants = load_study(path)
+    with pytest.raises(ConfigError) as exc:
+        Engine(path, tmp_path / "out2", study, Planner(path, study, exprs, constants), None,
+               False, print).plan()
+    assert any("packing" in m and "run it first" in m for _, m in exc.value.errors), exc.value.errors
+
+
+@pytest.mark.slow
+def test_the_coarse_seed_lift_study_finds_the_equilibrium(tmp_path):
+    """studies/seed_lift_coarse.yaml end to end (about 2 min on 2 cores): at 5 cells per
+    diameter, Re 20, d = 1.25 um, every scheme's lift points to the wall at z/h = 0.3 and to the
+    centre at 0.8, and each search finds z_eq/h within 0.1 of the seed's 0.58 (seed ch. 5
+    table; measured 0.61-0.67 at this resolution, 0.61-0.62 at 10 cells per diameter,
+    docs/forcing.md), the schemes within 0.08 of each other."""
+    proc = _cli(STUDIES / "seed_lift_coarse.yaml", "--out", tmp_path / "out", "--jobs", "2",
+                timeout=1200)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = _rows(tmp_path / "out")
+    for kind in REGISTRIES["forcing"].names():
+        mine = {float(r["z_over_h"]): float(r["f_L"]) for r in rows if r["forcing.kind"] == kind}
+        assert mine[0.3] > 0 > mine[0.8], (kind, mine)
+    found = list(csv.DictReader(open(tmp_path / "out" / "search.csv")))
+    roots = [float(r["root"]) for r in found if r["status"] == "ok"]
+    assert len(roots) == len(REGISTRIES["forcing"].names()), found
+    assert all(abs(z - 0.58) < 0.1 for z in roots) and max(roots) - min(roots) < 0.08, roots

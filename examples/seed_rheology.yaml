@@ -1,0 +1,42 @@
+# yaml-language-server: $schema=../schemas/scene.schema.json
+# The seed's case 2 (chapter 6), the dispersed suspension: 400 glass spheres of d = 1 um
+# (2.5 g/cm^3; table 6-2's a is the diameter, phi = 0.121) at random in the 12 um box, walls at
+# -+u_wall along x (gamma = u_wall / (H/2) = 2500 1/s here), the seed's fluid (0.996 g/cm^3,
+# 8.5 mPa s), spring-dashpot (k_n = 1 N/m, e = 0.9, friction 0.3) and van der Waals (A = 0.1 zJ,
+# h0 = 0.4 nm), 10 cells per diameter. Direct forcing inside the Crank–Nicolson solve steps far
+# past the explicit viscous limit (dt: auto, at most 1000 x it; docs/forcing.md), the DEM
+# sub-steps the contacts. Two stages: rest with the walls still until the spheres are still,
+# then shear for a strain of 0.5 (the window: the second half). Reports mu_r = <tau_wall> /
+# (mu gamma) with its spread and Krieger–Dougherty at phi. Expensive (hours on 2 cores; the
+# benchmark benchmarks/rheology.py gives the cost per unit strain); for a quick look:
+#   ibmflow run examples/seed_rheology.yaml --set 'domain.cells=[60,60,60]'
+# studies/seed_rheology.yaml sweeps shear rate and suspension.
+name: seed_rheology
+description: the seed's dispersed suspension (400 glass spheres, phi 0.121) sheared at 2500 1/s
+domain:
+  lengths: ["12 um", "12 um", "12 um"]
+  cells: [120, 120, 120]
+  boundaries:
+    z: {kind: wall, low: {velocity: ["-15 mm/s", 0, 0]}, high: {velocity: ["15 mm/s", 0, 0]}}
+fluid: {density: "0.996 g/cm^3", viscosity: "8.5 mPa s"}
+initial: {kind: rest}
+particles:
+  groups:
+    - {kind: random, count: 400, radius: "0.5 um", density: "2.5 g/cm^3", seed: 0}
+interactions:
+  - {kind: spring_dashpot, normal_stiffness: "1 N/m", restitution: 0.9, friction: 0.3}
+  - {kind: van_der_waals, hamaker: 1.0e-22, cutoff: "0.4 nm", outer_range: "20 nm"}
+dem: {max_substeps: 100000}
+forcing: {kind: direct_forcing, solver: cg}
+time: {dt: auto, cfl: 0.9, viscous: crank_nicolson}
+stages:
+  - name: rest
+    duration: "20 us"
+    until: {quantity: max_particle_speed, below: 1.0e-6, after: "1 us"}
+    walls: {z: {low: {velocity: [0, 0, 0]}, high: {velocity: [0, 0, 0]}}}
+  - name: shear
+    duration: "0.2 ms"   # a strain of 0.5 at 2500 1/s
+averaging: {fraction: 0.5}
+reference: {kind: shear_rheology}
+output:
+  progress: {every: 10}

@@ -1,0 +1,33 @@
+# The seed's case 2 (chapter 6), aggregates: a dense and a hollow aggregate of outer diameter
+# 8.66 um (hollow inside 4.58 um) cut from a dry packing of the glass spheres, resting in the
+# fluid with adhesion until still, then sheared at 10, 100, 500, 1000 and 2500 1/s for a strain
+# of 0.5. The seed: both rotate rigidly at 10 1/s with the viscosity of Krieger–Dougherty for
+# one solid sphere of 8.66 um; at 2500 1/s they break up and mu_r falls by 20 % (dense) and
+# 26 % (hollow). It needs the packing first (docs/interactions.md, "Aggregates"):
+#   ibmflow run examples/dry_packing.yaml --set particles.groups.0.count=1400 \
+#     --set 'domain.lengths=[10 um, 10 um, 45 um]' \
+#     --set 'particles.groups.0.region.upper=[10 um, 10 um, 45 um]' \
+#     --set 'time.end=0.4 ms' --set 'output.checkpoint={}'
+#   ibmflow study studies/seed_rheology_aggregates.yaml --out runs/seed_rheology_aggregates
+name: seed_rheology_aggregates
+scene: ../examples/seed_rheology.yaml
+set:
+  particles.groups.0: {kind: aggregate, packing: examples/dry_packing.yaml,
+                       outer_diameter: "8.66 um", density: "2.5 g/cm^3", rotation: random, seed: 1}
+constants:
+  half_height: "6 um"
+  strain: 0.5
+vary:
+  particles.groups.0.inner_diameter: [null, "4.58 um"]   # null: dense
+  shear_rate: [10, 100, 500, 1000, 2500]
+derive:
+  domain.boundaries.z.low.velocity.0: "-shear_rate * half_height"
+  domain.boundaries.z.high.velocity.0: "shear_rate * half_height"
+  stages.1.duration: "strain / shear_rate"
+metrics:
+  mu_r: diagnostics.reference.mu_r
+  mu_r_std: diagnostics.reference.mu_r_std
+  phi: diagnostics.reference.phi
+  cost: run_time_s
+figures:
+  - {x: shear_rate, y: mu_r, lines: particles.groups.0.inner_diameter, error: mu_r_std, logx: true, name: mu_r}
