@@ -7,8 +7,9 @@
 # past the explicit viscous limit (dt: auto, at most 1000 x it; docs/forcing.md), the DEM
 # sub-steps the contacts. Two stages: rest with the walls still until the spheres are still,
 # then shear for a strain of 0.5 (the window: the second half). Reports mu_r = <tau_wall> /
-# (mu gamma) with its spread and Krieger–Dougherty at phi. Expensive (hours on 2 cores; the
-# benchmark benchmarks/rheology.py gives the cost per unit strain); for a quick look:
+# (mu gamma) with its spread and Krieger–Dougherty at phi. Expensive: at 120^3 about 70 s per
+# step of 0.245 us, days per unit strain on 2 cores (benchmarks/rheology.py); at 5 cells per
+# diameter, --set 'domain.cells=[60,60,60]', about 10 s per step of 0.98 us, 40 minutes:
 #   ibmflow run examples/seed_rheology.yaml --set 'domain.cells=[60,60,60]'
 # studies/seed_rheology.yaml sweeps shear rate and suspension.
 name: seed_rheology
