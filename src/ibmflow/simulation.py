@@ -195,10 +195,10 @@ class Simulation:
             if self.forcing is not None:
                 v_old = self.particles.velocity.copy()
                 w_old = self.particles.angular_velocity.copy()
-            drag = self.forcing if self.forcing is not None and \
-                np.any(self.forcing.drag_coefficient) else None
-            self.dem.advance(dt, hf, ht, *((drag.drag_coefficient, drag.rotation_coefficient)
-                                           if drag is not None else ()))
+            f = self.forcing
+            large = f is not None and bool(np.any(f.drag_coefficient))
+            self.dem.advance(dt, hf, ht, f.drag_coefficient if large else None,
+                             f.rotation_coefficient if large else None)
             if self.forcing is not None:
                 self.forcing.record_acceleration(v_old, w_old, dt)
 

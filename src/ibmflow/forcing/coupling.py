@@ -112,6 +112,14 @@ class ParticleCoupling:
         self._groups = geo.colour_groups(st.position, reach, g.lengths, g.periodic)
         self._grouped_at = st.position.copy()
 
+    def _loads(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gravity less buoyancy per particle, and the virtual masses of translation and
+        rotation, C_V rho_f V and C_V (rho_f / rho_p) I."""
+        st = self.state
+        weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
+        mv = self.virtual_mass * self.rho_f * st.volume
+        return weight, mv, self.virtual_mass * self.rho_f / st.density * st.inertia
+
     def _lagged(self) -> tuple[np.ndarray, np.ndarray]:
         """The DEM's contact force and torque of its last evaluation (zero without a DEM)."""
         n = len(self.state)
@@ -124,9 +132,7 @@ class ParticleCoupling:
         buoyancy, the virtual-mass term, the inside-fluid rate of the last step and the DEM's
         last contact force, with the masses (mass + virtual mass) and the mobility masks."""
         st = self.state
-        mv = self.virtual_mass * self.rho_f * st.volume
-        iv = self.virtual_mass * self.rho_f / st.density * st.inertia
-        weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
+        weight, mv, iv = self._loads()
         fc, tc = self._lagged()
         lin = ang = 0.0
         if self._dt_prev > 0.0:
@@ -193,9 +199,7 @@ class ParticleCoupling:
         self.hydro_force = (self.inside_change[0] - self._stage_force) / dt
         self.hydro_torque = (self.inside_change[1] - self._stage_torque) / dt
         st = self.state
-        weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
-        mv = self.virtual_mass * self.rho_f * st.volume
-        iv = self.virtual_mass * self.rho_f / st.density * st.inertia
+        weight, mv, iv = self._loads()
         # Schwarz et al. (2015) eq. 13: (m + C rho_f V) a = F + W + C rho_f V a_prev, with the
         # implicit drag (m + C rho_f V + c dt) a on the left when dt may exceed the relaxation time
         # the implicit drag where neither the stages nor the DEM take the particles' motion

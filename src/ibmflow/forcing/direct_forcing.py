@@ -490,11 +490,14 @@ class DirectForcing(ForcingScheme):
             vb, wb, minv, iinv = motion
         target = vb[owner] + np.cross(wb[owner], rvec)
 
-        def rigid(x):  # R^T M^-1 R x
+        def rmat(x):  # R x per particle, (n, 6): the impulses and their moments
             J = x * dvol
-            P = np.add.reduceat(J, starts, axis=0) * minv
-            L = np.add.reduceat(np.cross(rvec, J), starts, axis=0) * iinv[:, None]
-            return P[owner] + np.cross(L[owner], rvec)
+            return np.concatenate([np.add.reduceat(J, starts, axis=0),
+                                   np.add.reduceat(np.cross(rvec, J), starts, axis=0)], axis=1)
+
+        def rigid(x):  # R^T M^-1 R x
+            y = rmat(x)
+            return (y[:, :3] * minv)[owner] + np.cross((y[:, 3:] * iinv[:, None])[owner], rvec)
 
         def dot(a, b):
             return float(np.sum(dvol * a * b))
@@ -512,17 +515,12 @@ class DirectForcing(ForcingScheme):
                 out[:, c] = col
             return out
 
-        if motion is not None and np.any(minv) or motion is not None and np.any(iinv):
+        if motion is not None and (np.any(minv) or np.any(iinv)):
             # the rigid term in the preconditioner too, per particle by Woodbury:
             # (M + R^T C R)^-1 = M^-1 - Z C (1 + G C)^-1 R M^-1, Z = M^-1 R^T, G = R Z (6 x 6),
             # C the mobilities; Z from the six rigid motions of every particle at once
             base = precond
             mob = np.concatenate([minv, np.repeat(iinv[:, None], 3, axis=1)], axis=1)  # (n, 6)
-
-            def rmat(x):  # R x per particle, (n, 6)
-                J = x * dvol
-                return np.concatenate([np.add.reduceat(J, starts, axis=0),
-                                       np.add.reduceat(np.cross(rvec, J), starts, axis=0)], axis=1)
 
             Z = []
             for e in np.eye(3):
