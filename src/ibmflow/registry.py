@@ -1,8 +1,10 @@
 """Registries of pluggable physics: built-ins registered in code, plugins from entry points.
 
-The pattern follows xarray's backend registry: built-ins come from an in-code table, external
-plugins from ``importlib.metadata.entry_points(group=...)``; a plugin that fails to load, or that
-reuses a built-in name, gives a ``RuntimeWarning`` and is skipped instead of crashing the program.
+The pattern follows xarray's backend registry: built-ins come from a table of ``"module:attr"``
+strings (``BUILTINS``, read like entry points, so no built-in module imports the registry and the
+registry imports none of them until a kind is asked for), external plugins from
+``importlib.metadata.entry_points(group=...)``; a plugin that fails to load, or that reuses a
+built-in name, gives a ``RuntimeWarning`` and is skipped instead of crashing the program.
 
 Every registered object is a class with a ``Params`` attribute: a pydantic model whose ``kind``
 field is ``Literal[name]``. The configuration builds its discriminated unions from these models at
@@ -11,6 +13,7 @@ load time, so plugin parameters are validated and appear in the JSON Schema.
 
 from __future__ import annotations
 
+import importlib
 import os
 import warnings
 from dataclasses import dataclass
@@ -58,14 +61,16 @@ def _describe(exc: BaseException) -> str:
 class Registry:
     """A named table of implementations of one kind of physics."""
 
-    def __init__(self, name: str, group: str | None = None):
+    def __init__(self, name: str, group: str | None = None, table: dict[str, str] | None = None):
         self.name = name
         self.group = group
+        self._table = dict(table or {})  # name -> "module:attr", imported on first use
         self._builtin: dict[str, Entry] = {}
         self._cache: dict[str, Entry] | None = None
 
     def register(self, name: str) -> Callable[[Any], Any]:
-        """Class decorator registering a built-in under ``name``."""
+        """Class decorator registering an in-code entry under ``name`` (a registry built at run
+        time, e.g. in a test; the package's own built-ins are listed in ``BUILTINS``)."""
 
         def deco(obj: Any) -> Any:
             if name in self._builtin:
@@ -81,8 +86,19 @@ class Registry:
     def refresh(self) -> None:
         self._cache = None
 
+    def _load_table(self) -> None:
+        while self._table:
+            name, target = self._table.popitem()
+            module, _, attr = target.partition(":")
+            obj = getattr(importlib.import_module(module), attr)
+            _check_contract(self.name, name, obj)
+            obj.kind = name
+            self._builtin[name] = Entry(name, obj, "built-in")
+
     def entries(self) -> dict[str, Entry]:
-        _ensure_builtins()
+        if self._table:
+            self._load_table()
+            self._cache = None
         if self._cache is None:
             found = dict(self._builtin)
             if self.group and not os.environ.get(DISABLE_ENV):
@@ -152,23 +168,44 @@ def _check_contract(registry: str, name: str, obj: Any) -> None:
         )
 
 
-_BUILTINS_LOADED = False
-
-
-def _ensure_builtins() -> None:
-    # Built-ins register themselves on import; import them once, on first use of any registry.
-    global _BUILTINS_LOADED
-    if not _BUILTINS_LOADED:
-        _BUILTINS_LOADED = True
-        import ibmflow.builtins  # noqa: F401
-
-
-REGISTRIES: dict[str, Registry] = {
-    "forcing": Registry("forcing", "ibmflow.forcing"),
-    "interactions": Registry("interactions", "ibmflow.interactions"),
-    "initial": Registry("initial"),
-    "reference": Registry("reference"),
+# the built-ins of each registry, "module:attr" like an entry point
+BUILTINS: dict[str, dict[str, str]] = {
+    "forcing": {
+        "volume_fraction": "ibmflow.forcing.volume_fraction:VolumeFraction",
+        "direct_forcing": "ibmflow.forcing.direct_forcing:DirectForcing",
+        "ghost_cell": "ibmflow.forcing.ghost_cell:GhostCell",
+    },
+    "interactions": {
+        "spring_dashpot": "ibmflow.interactions.spring_dashpot:SpringDashpot",
+        "van_der_waals": "ibmflow.interactions.van_der_waals:VanDerWaals",
+        "dlvo": "ibmflow.interactions.dlvo:DLVO",
+        "lubrication": "ibmflow.interactions.lubrication:Lubrication",
+    },
+    "initial": {
+        "rest": "ibmflow.fluid.initial:Rest",
+        "taylor_green": "ibmflow.fluid.initial:TaylorGreen",
+        "abc": "ibmflow.fluid.initial:ABCFlow",
+        "couette": "ibmflow.fluid.initial:LinearShear",
+        "duct": "ibmflow.fluid.initial:LaminarDuct",
+    },
+    "reference": {
+        "taylor_green": "ibmflow.diagnostics.references:TaylorGreenReference",
+        "abc": "ibmflow.diagnostics.references:ABCReference",
+        "square_duct": "ibmflow.diagnostics.references:SquareDuctReference",
+        "plane_couette": "ibmflow.diagnostics.references:PlaneCouetteReference",
+        "plane_poiseuille": "ibmflow.diagnostics.references:PlanePoiseuilleReference",
+        "zick_homsy": "ibmflow.diagnostics.particle_references:ZickHomsyReference",
+        "hofmann_rotation": "ibmflow.diagnostics.particle_references:HofmannReference",
+        "couette_sphere": "ibmflow.diagnostics.particle_references:CouetteSphereReference",
+        "duct_lift": "ibmflow.diagnostics.particle_references:DuctLiftReference",
+        "settling_sphere": "ibmflow.diagnostics.particle_references:SettlingSphereReference",
+        "shear_rheology": "ibmflow.diagnostics.particle_references:ShearRheologyReference",
+    },
 }
+GROUPS = {"forcing": "ibmflow.forcing", "interactions": "ibmflow.interactions"}
+
+REGISTRIES: dict[str, Registry] = {name: Registry(name, GROUPS.get(name), table)
+                                   for name, table in BUILTINS.items()}
 
 
 def plugin_call(registry: str, kind: str, what: str, fn: Callable[..., Any], *args: Any) -> Any:

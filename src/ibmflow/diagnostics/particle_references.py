@@ -10,9 +10,7 @@ from pydantic import Field
 
 from ibmflow.config.base import Model
 from ibmflow.diagnostics.references import nonzero_driving
-from ibmflow.registry import REGISTRIES
 
-register = REGISTRIES["reference"].register
 
 # Sangani & Acrivos (1982, IJMF 8, 343), simple cubic array: K = sum q_s chi^s, chi = d/L
 SANGANI_ACRIVOS_Q = (1.000000, 1.418649, 2.012564, 2.331523, 2.564809, 2.584787, 2.873609,
@@ -63,7 +61,6 @@ def _solid_fraction(sim) -> float:
     return float(np.sum(sim.particles.volume) / np.prod(sim.grid.lengths))
 
 
-@register("zick_homsy")
 class ZickHomsyReference:
     """Stokes drag on a simple cubic array of fixed spheres, K = F / (6 pi mu a U), U superficial."""
 
@@ -99,7 +96,6 @@ class ZickHomsyReference:
                 / (6 * np.pi * scene.fluid.viscosity * a * U)}
 
 
-@register("hofmann_rotation")
 class HofmannReference:
     """Torque on a sphere rotating at a fixed rate in a simple cubic array (Hofmann et al. 1999)."""
 
@@ -129,7 +125,6 @@ class HofmannReference:
                 "error": abs(ratio / ref - 1), "cells_per_diameter": 2 * a / min(sim.grid.spacing)}
 
 
-@register("couette_sphere")
 class CouetteSphereReference:
     """A free sphere in plane Couette flow rotates at -gamma_dot / 2 in the Stokes limit."""
 
@@ -167,7 +162,6 @@ class CouetteSphereReference:
                 "cells_per_diameter": 2 * a / min(g.spacing)}
 
 
-@register("duct_lift")
 class DuctLiftReference:
     """Lateral (lift) force on a sphere held at a lateral position in square-duct flow (seed ch. 5).
 
@@ -232,7 +226,6 @@ class DuctLiftReference:
         return out
 
 
-@register("settling_sphere")
 class SettlingSphereReference:
     """A heavy sphere settling under gravity: its windowed mean velocity along gravity (the
     terminal velocity once the window sits on the plateau), the particle Reynolds number and the
@@ -279,7 +272,6 @@ def krieger_dougherty(phi: float, phi_max: float = 0.63, intrinsic: float = 2.5)
     return float((1.0 - phi / phi_max) ** (-intrinsic * phi_max))
 
 
-@register("shear_rheology")
 class ShearRheologyReference:
     """Relative viscosity of a sheared suspension (seed ch. 6): the walls of the one wall-bounded
     axis slide apart at a velocity difference du, the shear rate is |du| / H, and

@@ -12,9 +12,7 @@ import numpy as np
 from ibmflow.config.base import Model
 from ibmflow.fluid import analytic
 from ibmflow.fluid.initial import ABCFlow, TaylorGreen
-from ibmflow.registry import REGISTRIES
 
-register = REGISTRIES["reference"].register
 
 
 def _field_error(sim, exact) -> dict[str, float]:
@@ -50,7 +48,6 @@ def nonzero_driving(scene, kind: str) -> list[tuple[str, str]]:
     return nonzero(scene.driving.value, "driving.value", kind)
 
 
-@register("taylor_green")
 class TaylorGreenReference:
     """Exact decay of the 2-D Taylor–Green vortex, exp(-2 nu k^2 t) (Taylor & Green 1937)."""
 
@@ -70,7 +67,6 @@ class TaylorGreenReference:
         return _field_error(sim, exact)
 
 
-@register("abc")
 class ABCReference:
     """Exact decay of the ABC (Beltrami) flow, exp(-nu k^2 t)."""
 
@@ -97,7 +93,6 @@ def _duct_axes(scene):
     return flow, walls
 
 
-@register("square_duct")
 class SquareDuctReference:
     """Fully developed laminar flow in a rectangular duct: u_max/u_bulk and f Re against White's
     series solution (Viscous Fluid Flow, eqs. 3-48, 3-49), computed in ``fluid.analytic``."""
@@ -162,7 +157,6 @@ def _profile_error(sim, comp: int, wall_axis: int, exact_fn) -> dict[str, float]
     return {"error": err, "error_linf": err}
 
 
-@register("plane_couette")
 class PlaneCouetteReference:
     """Steady plane Couette flow: the linear profile between the moving walls."""
 
@@ -189,7 +183,6 @@ class PlaneCouetteReference:
         return out
 
 
-@register("plane_poiseuille")
 class PlanePoiseuilleReference:
     """Steady plane Poiseuille flow, u = G z (h - z) / (2 mu), G = -dp/dx."""
 

@@ -9,9 +9,7 @@ from pydantic import Field
 
 from ibmflow.config.base import Model, Velocity
 from ibmflow.fluid import analytic
-from ibmflow.registry import REGISTRIES
 
-register = REGISTRIES["initial"].register
 PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 
 
@@ -21,7 +19,6 @@ def component_mesh(grid, comp: int):
     return x[:, None, None], y[None, :, None], z[None, None, :]
 
 
-@register("rest")
 class Rest:
     class Params(Model):
         kind: Literal["rest"] = "rest"
@@ -35,7 +32,6 @@ class Rest:
         return tuple(np.zeros(grid.shape) for _ in range(3))
 
 
-@register("taylor_green")
 class TaylorGreen:
     """The 2-D Taylor–Green vortex in one coordinate plane, wavenumber 2 pi / L of that plane."""
 
@@ -68,7 +64,6 @@ class TaylorGreen:
         return tuple(out)
 
 
-@register("abc")
 class ABCFlow:
     """Arnold–Beltrami–Childress flow in a cubic periodic box (an exact 3-D solution)."""
 
@@ -99,7 +94,6 @@ class ABCFlow:
         return tuple(out)
 
 
-@register("couette")
 class LinearShear:
     """The steady plane Couette profile between the walls of the one wall-bounded axis."""
 
@@ -127,7 +121,6 @@ class LinearShear:
         return tuple(out)
 
 
-@register("duct")
 class LaminarDuct:
     """Fully developed laminar flow in a rectangular duct (White eq. 3-48) at a given bulk velocity,
     along the one periodic axis. The four walls may slide alike along the flow (a frame moving

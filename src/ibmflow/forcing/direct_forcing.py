@@ -25,7 +25,6 @@ from pydantic import Field
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
 from ibmflow.forcing.kernels import KERNELS, SUPPORT, weights_1d
-from ibmflow.registry import REGISTRIES
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 # the preconditioner of the coupled marker system: each particle's own system, solved to this
@@ -324,7 +323,6 @@ def _local_marker_solve(bvec, c, mk_start, IDX, W, LOC, dims, nx, scale, tol, ma
             out[n0 + k] = x[k]
 
 
-@REGISTRIES["forcing"].register("direct_forcing")
 class DirectForcing(ForcingScheme):
     stage = "pre_projection"
 

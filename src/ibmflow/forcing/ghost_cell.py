@@ -19,7 +19,6 @@ import numpy as np
 from numba import prange
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
-from ibmflow.registry import REGISTRIES
 
 
 @nb.njit(cache=True, nogil=True)
@@ -151,7 +150,6 @@ def impose(u, v, w, node, comp, part, rel, rib, sten, sw, sin, velocity, omega, 
         add_moment(torque[p], c, rel[n, 0], rel[n, 1], rel[n, 2], val)
 
 
-@REGISTRIES["forcing"].register("ghost_cell")
 class GhostCell(ForcingScheme):
     stage = "pre_projection"
     margin = 3

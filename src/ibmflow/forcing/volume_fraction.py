@@ -29,7 +29,6 @@ from pydantic import Field
 from ibmflow.config.base import Time
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
-from ibmflow.registry import REGISTRIES
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
@@ -124,7 +123,6 @@ def relax_to_solid(u, v, w, members, velocity, omega, start, node, comp, frac, r
             torque[p, d] = ts[d]
 
 
-@REGISTRIES["forcing"].register("volume_fraction")
 class VolumeFraction(ForcingScheme):
     stage = "post_projection"
     inside_fluid = False  # seed eqs. 70–71: the impulse is the volume integral of the forcing

@@ -27,7 +27,6 @@ from scipy.special import lambertw
 from ibmflow.config.base import Energy, Length, Model
 from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
 from ibmflow.interactions.van_der_waals import check_ranges
-from ibmflow.registry import REGISTRIES
 
 EPS0 = 8.8541878128e-12  # F/m
 KB = 1.380649e-23  # J/K
@@ -145,7 +144,6 @@ def _stiffness(hamaker, cutoff, kappa, z, reff) -> tuple[float, float]:
     return hamaker * reff / (3.0 * cutoff**3), kd
 
 
-@REGISTRIES["interactions"].register("dlvo")
 class DLVO(Interaction):
     """van der Waals plus double-layer repulsion, sphere-sphere and sphere-wall (seed ch. 1)."""
 

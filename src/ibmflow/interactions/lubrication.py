@@ -18,7 +18,6 @@ from pydantic import Field, model_validator
 from ibmflow.config.base import Length, Model, Viscosity
 from ibmflow.interactions.base import Interaction, bound_text
 from ibmflow.interactions.van_der_waals import check_ranges
-from ibmflow.registry import REGISTRIES
 
 
 @njit(cache=True)
@@ -35,7 +34,6 @@ def lubrication_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
     return f * nx, f * ny, f * nz
 
 
-@REGISTRIES["interactions"].register("lubrication")
 class Lubrication(Interaction):
     """Squeeze-film correction -6 pi mu R^2 v_n (1/h - 1/h_out), h_in <= h <= h_out."""
 

@@ -25,7 +25,6 @@ from pydantic import Field
 
 from ibmflow.config.base import Model, Stiffness
 from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
-from ibmflow.registry import REGISTRIES
 
 
 def damping_factor(restitution: float) -> float:
@@ -100,7 +99,6 @@ def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c
     return fn * nx + ftx, fn * ny + fty, fn * nz + ftz
 
 
-@REGISTRIES["interactions"].register("spring_dashpot")
 class SpringDashpot(Interaction):
     """Linear spring-dashpot contact, seed eqs. (74)-(87)."""
 

@@ -16,7 +16,6 @@ from pydantic import Field, model_validator
 
 from ibmflow.config.base import Energy, Length, Model
 from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
-from ibmflow.registry import REGISTRIES
 
 
 @njit(cache=True)
@@ -41,7 +40,6 @@ def check_ranges(params, inner_name: str, outer_name: str):
     return params
 
 
-@REGISTRIES["interactions"].register("van_der_waals")
 class VanDerWaals(Interaction):
     """Sphere-sphere and sphere-wall van der Waals force with a cutoff, seed eq. (95)."""
 
