@@ -63,7 +63,7 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscou
     data["time"]["viscous"] = viscous
     sim = Simulation(load_scene(data), threads)
     if factor > 0:
-        data["time"]["dt"] = factor * sim._viscous_limit
+        data["time"]["dt"] = factor * sim.viscous_limit
         sim = Simulation(load_scene(data), threads)
     for _ in range(2):  # kernels loaded, neighbour lists built
         sim.step()
@@ -75,7 +75,7 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscou
     return {"dt": sim.dt, "limit": sim.dt_limit, "s_per_step": per_step,
             "steps_per_strain": per_strain, "s_per_strain": per_strain * per_step,
             "substeps": int(getattr(sim.dem, "substeps", 0)),
-            "explicit_limit": sim._viscous_limit}
+            "explicit_limit": sim.viscous_limit}
 
 
 def main() -> None:

@@ -126,7 +126,8 @@ def test_progress_counts_from_where_this_run_started():
     import io
 
     from ibmflow.config.loader import load_scene
-    from ibmflow.simulation import ProgressPrinter, Simulation
+    from ibmflow.progress import ProgressPrinter
+    from ibmflow.simulation import Simulation
 
     sim = Simulation(load_scene(COUETTE, ["time.steps=20", "time.end=null"]), 1)
     for _ in range(10):
@@ -145,7 +146,7 @@ def test_a_slow_first_step_says_kernels_are_compiling():
     import io
     import time
 
-    from ibmflow.simulation import ProgressPrinter
+    from ibmflow.progress import ProgressPrinter
 
     out = io.StringIO()
     printer = ProgressPrinter(out)

@@ -199,7 +199,7 @@ def test_crank_nicolson_with_particles_is_limited():
     assert "time.dt" in text and "explicit viscous limit" in text
     with pytest.warns(UserWarning, match="crank_nicolson with particles"):
         sim = Simulation(load_scene(EXAMPLES / "duct_lift.yaml", sets), 1)
-    assert sim.choose_dt() <= sim.scene.time.cfl * sim._viscous_limit * (1 + 1e-12)
+    assert sim.choose_dt() <= sim.scene.time.cfl * sim.viscous_limit * (1 + 1e-12)
 
 
 def test_prescribed_motion_moves_and_keeps_its_velocity():

@@ -186,7 +186,7 @@ def test_stages_assembled_only_when_needed(monkeypatch):
     # no particles: no forcing object, no hooks in the fluid solver
     sim = Simulation(load_scene(EXAMPLES / "square_duct.yaml", ["time.steps=3", "time.end=null"]), 1)
     assert sim.forcing is None and sim.dem is None
-    assert not sim.fluid.pre_projection_hooks and not sim.fluid.post_projection_hooks
+    assert sim.model.coupling is None
     sim.run()
     # fixed particles: forcing runs, the rigid-body update never does; geometry is built once
     calls = {"move": 0, "geometry": 0}

@@ -41,7 +41,7 @@ def test_fixed_sphere_drag_at_10_and_100_times_the_explicit_viscous_limit():
 def test_dt_auto_steps_past_the_viscous_limit_and_says_what_set_it():
     """dt: auto past the explicit limit: the advective CFL number, at most LARGE_DT_AUTO times
     the explicit limit (where the marker solve is verified), and the summary says which."""
-    from ibmflow.simulation import LARGE_DT_AUTO
+    from ibmflow.timestep import LARGE_DT_AUTO
 
     limit = None
     for speed, says in ((1.0, "advective CFL"), (1e-4, "implicit marker solve limit")):
@@ -128,7 +128,7 @@ def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1):
     }
     sim = Simulation(load_scene(scene), threads)
     if mode != "explicit":
-        scene["time"].update(viscous=mode, dt=factor * 0.9 * sim._viscous_limit)
+        scene["time"].update(viscous=mode, dt=factor * 0.9 * sim.viscous_limit)
         sim = Simulation(load_scene(scene), threads)
     ref = sim.run()["diagnostics"]["reference"]
     return ref, sim

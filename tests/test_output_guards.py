@@ -10,7 +10,8 @@ from output_scenes import dry_scene
 
 from ibmflow.config.loader import load_scene
 from ibmflow.output.checkpoint import read_checkpoint
-from ibmflow.simulation import InstabilityError, Simulation, run_scene
+from ibmflow.runner import run_scene
+from ibmflow.simulation import InstabilityError, Simulation
 
 TGV = ["domain.cells=[16,16,2]", "time.steps=6"]
 
@@ -18,14 +19,14 @@ TGV = ["domain.cells=[16,16,2]", "time.steps=6"]
 def run_with(monkeypatch, tmp_path, scene, corrupt=None, at_step=3):
     """Run ``scene``; ``corrupt(sim)`` runs inside step ``at_step``, after the fluid step."""
     if corrupt is not None:
-        real = Simulation._advance
+        real = Simulation.advance
 
         def advance(sim, dt):
             real(sim, dt)
-            if sim.step_count == at_step - 1:  # the step counter moves on after _advance
+            if sim.step_count == at_step - 1:  # the step counter moves on after advance
                 corrupt(sim)
 
-        monkeypatch.setattr(Simulation, "_advance", advance)
+        monkeypatch.setattr(Simulation, "advance", advance)
     with pytest.raises(InstabilityError) as info:
         run_scene(scene, threads=1, out_dir=tmp_path)
     return info.value
@@ -98,8 +99,8 @@ def test_divergence_above_threshold(monkeypatch, tmp_path, example):
     assert_last_good(tmp_path, 2)
     # switched off, the same kick goes through
     scene = load_scene(example("taylor_green.yaml"), TGV + ["output.guard.divergence=null"])
-    real = Simulation._advance
-    monkeypatch.setattr(Simulation, "_advance", lambda sim, dt: (real(sim, dt), kick(sim)))
+    real = Simulation.advance
+    monkeypatch.setattr(Simulation, "advance", lambda sim, dt: (real(sim, dt), kick(sim)))
     sim, summary = run_scene(scene, threads=1)
     assert summary["steps"] == 6
 
@@ -203,4 +204,4 @@ def test_a_non_finite_state_is_never_kept_as_last_good(example):
     sim.fluid.velocity[0][2, 3, 0] = np.nan
     with pytest.raises(InstabilityError, match=r"state at step 0 holds non-finite values in fluid/u"):
         sim.step()
-    assert sim._last_good is None and sim.step_count == 0
+    assert sim.guard.last_good.state is None and sim.step_count == 0

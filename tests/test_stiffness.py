@@ -12,10 +12,10 @@ def test_crank_nicolson_runs_far_above_explicit_limit(example):
     scene = load_scene(example("square_duct.yaml"), [
         "time.viscous=crank_nicolson", "driving.value=0.01", "output.progress.every=0"])
     sim = Simulation(scene)
-    assert sim.choose_dt() / sim._viscous_limit >= 100
+    assert sim.choose_dt() / sim.viscous_limit >= 100
     summary = sim.run()
     assert summary["stop_reason"] == "steady"
-    assert sim.dt / sim._viscous_limit >= 100
+    assert sim.dt / sim.viscous_limit >= 100
     ref = summary["diagnostics"]["reference"]
     # same accuracy as the explicit run: within 0.5 % of White's series at 32 cells
     assert ref["umax_over_ubulk_error"] < 5e-3 and ref["f_re_error"] < 5e-3

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ibmflow.output.particles import particle_state
+from ibmflow.periodic import image
 
 FIELDS = ("u", "v", "w", "pressure", "solid_fraction")
 UNITS = {"x": "m", "y": "m", "z": "m", "time": "s", "u": "m/s", "v": "m/s", "w": "m/s",
@@ -54,7 +55,7 @@ def solid_fraction(sim) -> np.ndarray:
         for a in range(3):
             da = centres[a] - x[a]
             if g.periodic[a]:
-                da = da - g.lengths[a] * np.round(da / g.lengths[a])
+                da = image(da, g.lengths[a])
             idx = np.flatnonzero(np.abs(da) < r + h)
             d.append(da[idx])
             near.append(idx)

@@ -23,6 +23,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field, model_validator
 
+from ibmflow.periodic import minimum_image
 from ibmflow.config.base import AngularVelocity, Density, Length, Model, Velocity
 from ibmflow.particles.state import CONSTRAINTS, ParticleState
 
@@ -193,10 +194,7 @@ def _overlaps(p, r, pos, rad, lengths, periodic) -> int:
     """Index of the first sphere in (pos, rad) that overlaps sphere (p, r), or -1."""
     if len(pos) == 0:
         return -1
-    d = pos - p
-    for a in range(3):
-        if periodic[a]:
-            d[:, a] -= lengths[a] * np.round(d[:, a] / lengths[a])
+    d = minimum_image(pos - p, lengths, periodic)
     hit = np.nonzero(np.sum(d * d, axis=1) < ((rad + r) * (1 - TOUCH_TOLERANCE)) ** 2)[0]
     return int(hit[0]) if len(hit) else -1
 
@@ -410,19 +408,13 @@ def build_particles(cfg: ParticlesConfig, lengths, periodic=(False, False, False
                                 -2 * TOUCH_TOLERANCE * float(rad.min()))
         if len(pairs) and tolerance:  # inside an aggregate, overlaps up to its tolerance pass
             gp = np.asarray(group)[pairs]
-            d = pos[pairs[:, 1]] - pos[pairs[:, 0]]
-            for a in range(3):
-                if periodic[a]:
-                    d[:, a] -= lengths[a] * np.round(d[:, a] / lengths[a])
+            d = minimum_image(pos[pairs[:, 1]] - pos[pairs[:, 0]], lengths, periodic)
             over = rad[pairs[:, 0]] + rad[pairs[:, 1]] - np.sqrt((d * d).sum(axis=1))
             tol = np.array([tolerance.get(int(k), -1.0) for k in gp[:, 0]])
             pairs = pairs[(gp[:, 0] != gp[:, 1]) | (over > tol)]
         if len(pairs):
             i, j = pairs[0]
-            d = pos[j] - pos[i]
-            for a in range(3):
-                if periodic[a]:
-                    d[a] -= lengths[a] * np.round(d[a] / lengths[a])
+            d = minimum_image(pos[j] - pos[i], lengths, periodic)
             gap = float(np.sqrt(d @ d)) - rad[i] - rad[j]
             hint = ("" if group[i] not in tolerance and group[j] not in tolerance else
                     "; an aggregate's overlap_tolerance applies between its own spheres only")

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from ibmflow.periodic import minimum_image
+
 __all__ = ["packing_summary", "slab_volume", "contact_counts"]
 
 
@@ -32,10 +34,8 @@ def contact_counts(dem) -> tuple[int, int]:
     pairs = dem.pairs
     npp = 0
     if len(pairs):
-        d = s.position[pairs[:, 0]] - s.position[pairs[:, 1]]
-        for a in range(3):
-            if dem.periodic[a]:
-                d[:, a] -= dem.lengths[a] * np.floor(d[:, a] / dem.lengths[a] + 0.5)
+        d = minimum_image(s.position[pairs[:, 0]] - s.position[pairs[:, 1]], dem.lengths,
+                          dem.periodic)
         gap = np.sqrt((d * d).sum(axis=1)) - s.radius[pairs[:, 0]] - s.radius[pairs[:, 1]]
         npp = int(np.count_nonzero(gap < 0.0))
     nw = 0

@@ -76,17 +76,18 @@ class FluidSolver:
                 self.helmholtz.append(SpectralSolver(kc, grid.cells, grid.spacing, workers,
                                                      line_solve=True))
         self.mean_pressure_gradient = drive.value if drive.kind == "pressure_gradient" else 0.0
-        # forcing hooks, callables(fields, stage, alpha_dt) that change the interior of fields:
-        # before the projection they act on the predicted velocity, after it on the new velocity
-        self.pre_projection_hooks: list = []
-        self.post_projection_hooks: list = []
-        # forcing before the projection sees the last pressure gradient (set by the coupling)
-        self.incremental_pressure = False
         self.stage_cn = 0.0  # theta nu alpha dt of the stage in progress (the implicit part)
+        self._incremental = False
+        self._shift_sum = 0.0
 
     @property
     def velocity(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.u, self.v, self.w
+
+    @property
+    def predicted(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stage's predicted velocity u* (ghosted), between ``predict`` and ``project``."""
+        return self._star
 
     def set_velocity(self, u: np.ndarray, v: np.ndarray, w: np.ndarray) -> None:
         """Set the interior velocity, fill ghosts (the field is not projected)."""
@@ -95,67 +96,101 @@ class FluidSolver:
         self.grid.fill_velocity(self.velocity)
 
     def step(self, dt: float) -> None:
+        """One step of the bare flow (with particles, ``ibmflow.step.advance`` takes the same
+        stages with the forcing between them)."""
+        self.begin_step()
+        for stage in range(3):
+            adt = self.predict(stage, dt)
+            self.implicit_viscous()
+            self.project(adt)
+        self.end_step(dt)
+
+    def begin_step(self, incremental: bool = False) -> None:
+        """``incremental``: a forcing acts on u* before the projection and sees the last pressure
+        gradient (``predict``)."""
+        self._incremental = incremental
+        self._shift_sum = 0.0
+
+    def predict(self, stage: int, dt: float) -> float:
+        """u* of RK stage ``stage`` without the new pressure, ghosts filled; returns alpha dt."""
         g = self.grid
         dxi, dyi, dzi = (1.0 / h for h in g.spacing)
         us, vs, ws = self._star
-        du, dv, dw = self._hold
         explicit = self.viscous == "explicit"
+        gam, zet = RK3_GAMMA[stage], RK3_ZETA[stage]
+        adt = (gam + zet) * dt
+        f = [0.0, 0.0, 0.0]
+        if self.drive.kind != "none":
+            # constant flow rate: the last mean pressure gradient drives the predictor, so
+            # the implicit viscous term sees it and the correction below tends to zero
+            f[self.drive.axis] = self.mean_pressure_gradient * adt
+        # theta scheme per stage: (1 - theta) nu adt L u explicit, theta nu adt L u* implicit
+        self.stage_cn = 0.0 if explicit else self.theta * adt * self.nu
+        ops.momentum_stage(self.u, self.v, self.w, *self._hold, us, vs, ws, dxi, dyi, dzi,
+                           self.nu if explicit else 0.0, gam * dt, zet * dt,
+                           0.0 if explicit else (1.0 - self.theta) * adt * self.nu,
+                           f[0], f[1], f[2])
+        g.fill_velocity(self._star)
+        if self._incremental:
+            # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
+            # predicted velocity with the last pressure gradient applied, so the projection
+            # after it only adds the pressure increment, O(dt) smaller; without forcing the
+            # projection would remove that gradient again exactly. With Crank–Nicolson the
+            # gradient enters the implicit solve's right-hand side: applied after it, it
+            # would leave (nu adt / 2) L grad(phi) in the steady state
+            per = g.periodic
+            ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
+                        0.0, 0.0, 0.0, us, vs, ws)
+            g.fill_velocity(self._star)
+        return adt
+
+    def implicit_viscous(self) -> None:
+        """The implicit part of the stage's viscous term, where the scene has one."""
+        if self.viscous != "explicit":
+            self._helmholtz(self.stage_cn)
+            self.grid.fill_velocity(self._star)
+
+    def project(self, adt: float) -> None:
+        """u = u* - adt grad(phi) with D u = 0 (and the held flow rate), ghosts filled."""
+        g = self.grid
+        dxi, dyi, dzi = (1.0 / h for h in g.spacing)
+        us, vs, ws = self._star
         per = g.periodic
         bulk = self.drive.kind == "bulk_velocity"
         comp = self.drive.axis if bulk else -1
-        shift_sum = 0.0
-        for stage in range(3):
-            gam, zet = RK3_GAMMA[stage], RK3_ZETA[stage]
-            adt = (gam + zet) * dt
-            f = [0.0, 0.0, 0.0]
-            if self.drive.kind != "none":
-                # constant flow rate: the last mean pressure gradient drives the predictor, so
-                # the implicit viscous term sees it and the correction below tends to zero
-                f[self.drive.axis] = self.mean_pressure_gradient * adt
-            # theta scheme per stage: (1 - theta) nu adt L u explicit, theta nu adt L u* implicit
-            cn = 0.0 if explicit else self.theta * adt * self.nu
-            self.stage_cn = cn
-            ops.momentum_stage(self.u, self.v, self.w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
-                               self.nu if explicit else 0.0, gam * dt, zet * dt,
-                               0.0 if explicit else (1.0 - self.theta) * adt * self.nu,
-                               f[0], f[1], f[2])
-            g.fill_velocity(self._star)
-            incremental = self.incremental_pressure and bool(self.pre_projection_hooks)
-            if incremental:
-                # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
-                # predicted velocity with the last pressure gradient applied, so the projection
-                # after it only adds the pressure increment, O(dt) smaller; without forcing the
-                # projection would remove that gradient again exactly. With Crank–Nicolson the
-                # gradient enters the implicit solve's right-hand side: applied after it, it
-                # would leave (nu adt / 2) L grad(phi) in the steady state
-                ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
-                            0.0, 0.0, 0.0, us, vs, ws)
-                g.fill_velocity(self._star)
-            if not explicit:
-                self._helmholtz(cn)
-                g.fill_velocity(self._star)
-            if self.pre_projection_hooks:
-                for hook in self.pre_projection_hooks:
-                    hook(self._star, stage, adt)
-                g.fill_velocity(self._star)
-            total = ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs, comp)
-            dphi = self.poisson.solve(self._rhs)
-            # the mean of grad(phi) along a periodic axis vanishes, so the projected flow rate is
-            # that of u*: the flow-rate shift is known before projecting and fused into it
-            shift = [0.0, 0.0, 0.0]
-            if bulk:
-                shift[comp] = self.drive.value - total / g.ncells
-                shift_sum += shift[comp]
-            ops.project(us, vs, ws, dphi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
-                        shift[0], shift[1], shift[2], self.u, self.v, self.w)
-            self.phi = self.phi + dphi if incremental else dphi
-            g.fill_velocity(self.velocity)
-            if self.post_projection_hooks:
-                for hook in self.post_projection_hooks:
-                    hook(self.velocity, stage, adt)
-                g.fill_velocity(self.velocity)
+        total = ops.divergence(us, vs, ws, dxi, dyi, dzi, 1.0 / adt, self._rhs, comp)
+        dphi = self.poisson.solve(self._rhs)
+        # the mean of grad(phi) along a periodic axis vanishes, so the projected flow rate is
+        # that of u*: the flow-rate shift is known before projecting and fused into it
+        shift = [0.0, 0.0, 0.0]
+        if bulk:
+            shift[comp] = self.drive.value - total / g.ncells
+            self._shift_sum += shift[comp]
+        ops.project(us, vs, ws, dphi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
+                    shift[0], shift[1], shift[2], self.u, self.v, self.w)
+        self.phi = self.phi + dphi if self._incremental else dphi
+        g.fill_velocity(self.velocity)
+
+    def end_step(self, dt: float) -> None:
         if self.drive.kind == "bulk_velocity":
-            self.mean_pressure_gradient += shift_sum / dt
+            self.mean_pressure_gradient += self._shift_sum / dt
+
+    # --- state ---------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Live arrays: the velocity, the last pressure, the RK3 stage terms."""
+        return {"u": self.u, "v": self.v, "w": self.w, "phi": self.phi,
+                "hold_u": self._hold[0], "hold_v": self._hold[1], "hold_w": self._hold[2],
+                "mean_pressure_gradient": np.float64(self.mean_pressure_gradient)}
+
+    def load_state_dict(self, d: dict) -> None:
+        for key, arr in (("u", self.u), ("v", self.v), ("w", self.w), ("hold_u", self._hold[0]),
+                         ("hold_v", self._hold[1]), ("hold_w", self._hold[2])):
+            if np.shape(d[key]) != arr.shape:
+                raise ValueError(f"checkpoint fluid/{key} has shape {np.shape(d[key])}, this "
+                                 f"grid needs {arr.shape}")
+            arr[...] = d[key]
+        self.phi = np.array(d["phi"], dtype=np.float64)
+        self.mean_pressure_gradient = float(d["mean_pressure_gradient"])
 
     def _helmholtz_slice(self, c: int) -> tuple:
         kinds = self.helmholtz[c].kinds
@@ -218,19 +253,8 @@ class FluidSolver:
         ops.divergence(self.u, self.v, self.w, dxi, dyi, dzi, 1.0, out, -1)
         return float(np.max(np.abs(out)))
 
-    def pressure(self) -> np.ndarray:
-        """Kinematic pressure (p / rho) at cell centres with ghosts (zero gradient at walls)."""
-        p = self.grid.zeros()
-        p[1:-1, 1:-1, 1:-1] = self.phi
-        self.grid.fill_scalar(p)
-        return p
-
     def max_speeds(self) -> tuple[float, float, float]:
         return tuple(ops.max_abs_interior(c) for c in self.velocity)  # type: ignore[return-value]
-
-    def cfl(self, dt: float) -> float:
-        """Advective CFL number dt * sum(max|u_i| / h_i)."""
-        return dt * sum(s / h for s, h in zip(self.max_speeds(), self.grid.spacing))
 
     def kinetic_energy(self) -> float:
         """0.5 * mean(|u|^2) per unit mass, faces averaged to cell centres."""

@@ -1,8 +1,8 @@
 """Fluid–particle coupling: one forcing scheme, its geometry per step, impulses and rigid motion.
 
-Per step: boxes and volume fractions at the particle positions (held over the three RK stages), the
-scheme forces the fluid in every stage through the fluid solver's hooks, and the impulses of the
-step give the hydrodynamic force and torque (see ibmflow.forcing.base for the formula). Without
+Per step (``ibmflow.step.advance`` calls each part in its order): boxes and volume fractions at the
+particle positions (held over the three RK stages), the scheme's forcing in every stage, and the
+impulses of the step give the hydrodynamic force and torque (see ibmflow.forcing.base for the formula). Without
 contact models the rigid bodies then move here (Newton–Euler, trapezoidal position update);
 with contact models the DEM solver moves them, holding that force over its sub-steps (past the
 explicit viscous limit with the drag linearised about the step's start, ``DemSolver.advance``).
@@ -20,6 +20,7 @@ import numpy as np
 
 from ibmflow.forcing import geometry as geo
 from ibmflow.particles.state import FIXED, FREE, LATERAL_FIXED, ParticleState
+from ibmflow.periodic import minimum_image, wrap
 
 
 class ParticleCoupling:
@@ -40,7 +41,6 @@ class ParticleCoupling:
         self.motion_torque = np.zeros((n, 3))
         self._accel = np.zeros((n, 3))  # du/dt and dw/dt of the last step (the extrapolation)
         self._alpha = np.zeros((n, 3))
-        self.fluid_force_last = np.zeros((n, 3))  # force the scheme put into the fluid, last stage
         self._stage_force = np.zeros((n, 3))
         self._stage_torque = np.zeros((n, 3))
         # rho_f int u dV and int r x u dV over each particle at the end of the last step
@@ -51,9 +51,10 @@ class ParticleCoupling:
         self._groups = None
         self._grouped_at = None
         self.alpha = np.zeros((n, 3, self.B, self.B, self.B))
-        hooks = (fluid.pre_projection_hooks if scheme.stage == "pre_projection"
-                 else fluid.post_projection_hooks)
-        hooks.append(self._hook)
+        # the scheme forces the predicted velocity (before the projection), or the projected one
+        self.before_projection = scheme.stage == "pre_projection"
+        # forcing before the projection sees the last pressure gradient (``FluidSolver.predict``)
+        self.incremental = self.before_projection and scheme.incremental_pressure
         scheme.set_fluid(fluid.nu)
         scheme.fluid_solver = fluid  # a scheme whose forces enter the viscous solve uses it
         # past the explicit viscous limit (Crank–Nicolson, forces inside its solve) dt may be
@@ -72,14 +73,18 @@ class ParticleCoupling:
         self.implicit_motion = large and hasattr(scheme, "stage_motion")
         self.contact_force = None  # callable: the DEM's last contact force and torque
         self._dt_prev = 0.0
-        if scheme.stage == "pre_projection":
-            fluid.incremental_pressure = scheme.incremental_pressure
+        self._v_start = self._w_start = None  # the velocities the step started from
 
     # --- per step --------------------------------------------------------------------------------
     @property
     def moving(self) -> bool:
         """Whether any particle moves (a scene of fixed particles has no rigid-body update)."""
         return bool(np.any(self.state.constraint != FIXED))
+
+    @property
+    def last_acceleration(self) -> np.ndarray:
+        """du/dt of each particle over the last step."""
+        return self._accel
 
     def begin_step(self) -> None:
         st, g = self.state, self.grid
@@ -92,6 +97,8 @@ class ParticleCoupling:
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
         self._stage_time = 0.0
+        self._v_start = st.velocity.copy()
+        self._w_start = st.angular_velocity.copy()
         if self.implicit_motion:
             self._begin_motion()
         if self._inside_prev is None:  # the first step: the fluid in the particle as it starts
@@ -102,10 +109,7 @@ class ParticleCoupling:
         st, g = self.state, self.grid
         h = min(g.spacing)
         if self._grouped_at is not None:
-            d = st.position - self._grouped_at
-            for a in range(3):
-                if g.periodic[a]:
-                    d[:, a] -= g.lengths[a] * np.round(d[:, a] / g.lengths[a])
+            d = minimum_image(st.position - self._grouped_at, g.lengths, g.periodic)
             if np.max(np.abs(d), initial=0.0) < 0.5 * h:
                 return
         reach = 0.5 * self.B * max(g.spacing) + h
@@ -148,8 +152,6 @@ class ParticleCoupling:
             if a != st.flow_axis:
                 moves[lateral, a] = 0.0
         self._moves = (moves, free)
-        self._v0 = st.velocity.copy()
-        self._w0 = st.angular_velocity.copy()
 
     def _stage_motion(self):
         """Velocities before this stage's impulse (the stages so far, the known forces over the
@@ -159,17 +161,19 @@ class ParticleCoupling:
         m, inertia = self._meff
         ef, et = self._ext
         t = self._stage_time
-        v = self._v0 + moves * (ef * t - self._stage_force) / m[:, None]
-        w = self._w0 + free[:, None] * (et * t - self._stage_torque) / inertia[:, None]
+        v = self._v_start + moves * (ef * t - self._stage_force) / m[:, None]
+        w = self._w_start + free[:, None] * (et * t - self._stage_torque) / inertia[:, None]
         return v, w, moves * (self.rho_f / m)[:, None], free * self.rho_f / inertia
 
-    def _hook(self, fields, stage: int, adt: float) -> None:
+    def force(self, fields, stage: int, adt: float) -> None:
+        """The scheme's forcing of RK stage ``stage`` on ``fields`` (ghosts filled after it); its
+        impulse on the particles is summed over the step."""
         self.scheme.begin_stage(stage, adt)
         if self.implicit_motion:
             self._stage_time += adt
             self.scheme.stage_motion = self._stage_motion()
         f, t = self.scheme.apply(fields, self.state, adt, self._groups)
-        self.fluid_force_last = f
+        self.grid.fill_velocity(fields)
         self._stage_force += adt * f
         self._stage_torque += adt * t
 
@@ -183,7 +187,7 @@ class ParticleCoupling:
                             np.array(g.periodic), np.array(g.cells), self.B, self.alpha, lin, ang)
         return self.rho_f * lin, self.rho_f * ang
 
-    def end_step(self, dt: float) -> None:
+    def impulses(self, dt: float) -> None:
         """Hydrodynamic force and torque of the step from its impulses.
 
         The inside-fluid term is the change of rho_f int u dV over the moving particle: the
@@ -221,13 +225,20 @@ class ParticleCoupling:
         self.motion_torque = st.inertia[:, None] * alp - tc
         self._dt_prev = dt
 
+    def dem_load(self) -> tuple:
+        """What the DEM's sub-steps hold: the motion force and torque, and the linearised drag
+        coefficients where the step is past the explicit viscous limit (else None)."""
+        large = bool(np.any(self.drag_coefficient))
+        return (self.motion_force, self.motion_torque,
+                self.drag_coefficient if large else None,
+                self.rotation_coefficient if large else None)
+
     def move(self, dt: float) -> None:
         """Newton–Euler with the step's hydrodynamic impulse and buoyancy-corrected gravity."""
         st, g = self.state, self.grid
         m, inertia = st.mass, st.inertia
         weight = (m - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
         v_old = st.velocity.copy()
-        w_old = st.angular_velocity.copy()
         driven = np.isin(st.constraint, (FREE, LATERAL_FIXED))  # prescribed: velocities held
         dv = dt * (self.motion_force + weight) / m[:, None]
         st.velocity[driven] += dv[driven]
@@ -238,18 +249,16 @@ class ParticleCoupling:
             keep = np.zeros(3, bool)
             keep[st.flow_axis] = True
             st.velocity[np.ix_(lateral, ~keep)] = 0.0
-        self.record_acceleration(v_old, w_old, dt)
         step = 0.5 * dt * (v_old + st.velocity)
         step[st.constraint == FIXED] = 0.0
         st.position += step
-        for a in range(3):
-            if g.periodic[a]:
-                st.position[:, a] %= g.lengths[a]
+        wrap(st.position, g.lengths, g.periodic)
 
-    def record_acceleration(self, v_old, w_old, dt: float) -> None:
-        """The accelerations the particles actually had this step (constraints included)."""
-        self._accel = (self.state.velocity - v_old) / dt
-        self._alpha = (self.state.angular_velocity - w_old) / dt
+    def end_motion(self, dt: float) -> None:
+        """The accelerations the particles actually had this step (constraints and contacts
+        included), for the next step's virtual-mass term."""
+        self._accel = (self.state.velocity - self._v_start) / dt
+        self._alpha = (self.state.angular_velocity - self._w_start) / dt
 
     def state_dict(self) -> dict:
         d = {"hydro_force": self.hydro_force.copy(), "hydro_torque": self.hydro_torque.copy(),

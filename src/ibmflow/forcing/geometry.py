@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+
+from ibmflow.periodic import minimum_image
 from numba import prange
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
@@ -175,10 +177,7 @@ def colour_groups(position: np.ndarray, reach: float, lengths, periodic) -> list
     colour = -np.ones(n, dtype=np.int64)
     L = np.asarray(lengths, float)
     for p in range(n):
-        d = position - position[p]
-        for a in range(3):
-            if periodic[a]:
-                d[:, a] -= L[a] * np.round(d[:, a] / L[a])
+        d = minimum_image(position - position[p], L, periodic)
         near = np.all(np.abs(d) < 2 * reach, axis=1)
         near[p] = False
         used = set(colour[near & (colour >= 0)].tolist())

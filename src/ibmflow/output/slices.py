@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ibmflow.output.particles import particle_state
+from ibmflow.periodic import image
 
 _COMP = {"u": 0, "v": 1, "w": 2}
 
@@ -58,7 +59,7 @@ def solid_fraction_plane(sim, axis: int, k: int) -> np.ndarray:
         d = [ca - x[others[0]], cb - x[others[1]], np.array(cz - x[axis])]
         for i, b in enumerate(others + [axis]):
             if g.periodic[b]:
-                d[i] = d[i] - g.lengths[b] * np.round(d[i] / g.lengths[b])
+                d[i] = image(d[i], g.lengths[b])
         dist = np.sqrt(d[0][:, None] ** 2 + d[1][None, :] ** 2 + d[2] ** 2)
         np.maximum(out, np.clip((r - dist) / h + 0.5, 0.0, 1.0), out=out)
     return out

@@ -1,8 +1,9 @@
 """Install the writers a scene's ``output`` section asks for as scheduled callbacks.
 
 Nothing is imported for a section that is absent: rerun only with ``rerun`` (or ``--rerun``),
-matplotlib only for ``ibmflow plot``. A restart loads its checkpoint before the writers start, so
-they pick up the files the interrupted run left (time series rows, snapshots) up to its step.
+matplotlib only for ``ibmflow plot``. A restart (``Simulation.restore``) loads its checkpoint before
+the writers are installed, so they pick up the files the interrupted run left (time series rows,
+snapshots) up to its step.
 """
 
 from __future__ import annotations
@@ -60,20 +61,15 @@ def save_interrupt_checkpoint(sim, out_dir=None) -> Path:
                             checkpoint_meta(sim))
 
 
-def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None, restart=None) -> Outputs:
+def install_outputs(sim, cfg, out_dir=None, rerun: str | None = None) -> Outputs:
     outputs = Outputs()
     out = Path(out_dir) if out_dir is not None else Path("runs") / sim.scene.name
-    run_id = uuid.uuid4().hex
-    if restart is not None:
-        from ibmflow.output.checkpoint import read_checkpoint
-
-        state, meta = read_checkpoint(restart)
-        sim.load_state_dict(state)
-        run_id = str(meta.get("run_id", run_id))
-    sim.run_id = run_id
+    if not sim.run_id:
+        sim.run_id = uuid.uuid4().hex
+    run_id = sim.run_id
     if out_dir is not None:
         folder = cfg.checkpoint.folder if cfg.checkpoint is not None else "checkpoints"
-        sim.failure_checkpoint = out / folder / "last_good.h5"
+        sim.guard.failure_checkpoint = out / folder / "last_good.h5"
     if cfg.diagnostics is None and cfg.rerun is None and rerun is None and cfg.hdf5 is None \
             and cfg.checkpoint is None and cfg.plot is None and cfg.particle_series is None:
         return outputs

@@ -14,14 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["candidate_pairs", "neighbour_rows", "sorted_neighbours", "rows_of", "min_image"]
-
-
-@njit(cache=True)
-def min_image(d, length, periodic):
-    if periodic:
-        d -= length * np.floor(d / length + 0.5)
-    return d
+__all__ = ["candidate_pairs", "neighbour_rows", "sorted_neighbours", "rows_of"]
 
 
 @njit(cache=True, inline="always")

@@ -1,0 +1,44 @@
+"""One time step of a particle-laden scene, in the order it takes (docs/solver.md, README
+"Architecture").
+
+The fluid's three low-storage RK3 stages (``FluidSolver``) each predict, solve the implicit part of
+the viscous term where the scene has one, and project; the forcing scheme acts on the predicted
+velocity (direct forcing, ghost cell) or on the projected one (volume fraction). The impulses of
+the step then give the hydrodynamic force and torque, and the particles move: by Newton–Euler in
+the coupling, or by the DEM's sub-steps with their contacts.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ibmflow.model import Model
+
+
+def advance(m: "Model", dt: float) -> None:
+    """Advance every part of the scene ``m`` holds by ``dt``."""
+    fluid, coupling, dem = m.fluid, m.coupling, m.dem
+    if coupling is not None:
+        coupling.begin_step()  # geometry at the step's start positions
+    if fluid is not None:
+        before = coupling is not None and coupling.before_projection
+        after = coupling is not None and not before
+        fluid.begin_step(incremental=before and coupling.incremental)
+        for stage in range(3):
+            adt = fluid.predict(stage, dt)  # advection, explicit diffusion, driving
+            fluid.implicit_viscous()  # Crank–Nicolson or backward Euler only
+            if before:
+                coupling.force(fluid.predicted, stage, adt)  # direct forcing, ghost cell
+            fluid.project(adt)
+            if after:
+                coupling.force(fluid.velocity, stage, adt)  # volume fraction
+        fluid.end_step(dt)
+    if coupling is not None:
+        coupling.impulses(dt)  # hydrodynamic force and torque of the step
+    if dem is not None:
+        dem.advance(dt, *(coupling.dem_load() if coupling is not None else (None,) * 4))
+    elif coupling is not None and coupling.moving:
+        coupling.move(dt)  # Newton–Euler without contacts
+    if coupling is not None:
+        coupling.end_motion(dt)

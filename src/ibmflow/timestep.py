@@ -1,0 +1,114 @@
+"""The time step: ``time.dt``, or the largest the scene's limits allow (``dt: auto``), and what
+set it."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from ibmflow.fluid.timestepper import RK3_IMAG_BOUND, viscous_dt_limit
+from ibmflow.particles.state import FIXED
+
+# dt: auto with particles inside an implicit viscous solve: at most this many times the explicit
+# viscous limit, as far as it is verified (a sheared suspension's viscosity within 0.2 % of the
+# explicit-dt one at 1000x and 3000x, 3.3 % above it at 10^4 x; docs/forcing.md)
+LARGE_DT_AUTO = 1000.0
+
+
+class TimeStepControl:
+    def __init__(self, scene, model):
+        self.scene = scene
+        m = model
+        self.viscous_limit = viscous_dt_limit(m.grid, m.nu) if m.fluid else math.inf
+        self.velocity_scale = _driving_velocity_scale(scene, m.grid) if m.fluid else 0.0
+        # dt: auto within the explicit viscous limit (explicit diffusion, or a forcing that
+        # an implicit viscous step holds to that limit)
+        self.held_viscous = scene.time.viscous == "explicit"
+        if m.coupling is not None and scene.time.viscous != "explicit":
+            from ibmflow.forcing.base import large_dt_refusal
+
+            why = large_dt_refusal(scene)
+            self.held_viscous = bool(why)
+            if why and scene.time.dt == "auto":
+                warnings.warn(f"time.viscous: {scene.time.viscous} with particles: dt is held to "
+                              f"the explicit viscous limit ({scene.time.cfl:g} x "
+                              f"{self.viscous_limit:.4g} s): {why}", stacklevel=3)
+        self.limit = ""  # what set the last dt
+        self.limits: dict[str, int] = {}  # and how many steps each limit set
+
+    def choose(self, sim) -> float:
+        t = self.scene.time
+        if t.dt != "auto":
+            dt, why = float(t.dt), "time.dt"
+        elif sim.fluid is None:
+            # a dry DEM run sub-steps each outer step by the contact time
+            dt, why = float(t.dt_max), "time.dt_max"
+        else:
+            dt, why = self._auto(sim)
+        ends = [(sim.stages.left(), "stage end")]
+        if t.end is not None:
+            ends.append((t.end - sim.time, "time.end"))
+        left, what = min(ends)
+        if math.isfinite(left):
+            if left <= dt * (1 + 1e-12):
+                dt, why = left, what
+            elif left < 2 * dt and sim.history is not None:
+                # particles: two equal steps rather than a full one and a sliver, whose impulse
+                # would carry the lagged terms of the step before into the windowed means
+                dt, why = 0.5 * left, f"{what} (two equal last steps)"
+        self.limit = why
+        self.limits[why] = self.limits.get(why, 0) + 1
+        return dt
+
+    def _auto(self, sim) -> tuple[float, str]:
+        t = self.scene.time
+        speeds = sim.fluid.max_speeds()
+        h = sim.grid.spacing
+        rate = sum(max(s, self.velocity_scale) / hi for s, hi in zip(speeds, h))
+        if not math.isfinite(rate):
+            sim.guard.fail("velocity", "non-finite velocity", where=sim.guard.where_nonfinite())
+        coupling = sim.forcing
+        if not self.held_viscous and coupling is not None and coupling.moving:
+            # past the viscous limit the particles' own motion bounds dt: their surface speed,
+            # and the distance their acceleration covers in a step (a sphere settling from rest)
+            rate = max(rate, _particle_rate(sim, min(h)))
+        dt, why = (t.cfl * RK3_IMAG_BOUND / rate, "advective CFL") if rate > 0 else (math.inf, "")
+        if not self.held_viscous and coupling is not None and LARGE_DT_AUTO * self.viscous_limit < dt:
+            # particles inside the implicit solve: as far past the explicit limit as verified
+            dt, why = LARGE_DT_AUTO * self.viscous_limit, "implicit marker solve limit"
+        if self.held_viscous and t.cfl * self.viscous_limit < dt:
+            dt, why = t.cfl * self.viscous_limit, "explicit viscous limit"
+        if t.dt_max is not None and t.dt_max < dt:
+            dt, why = t.dt_max, "time.dt_max"
+        if not math.isfinite(dt):
+            span = t.end or min((s.duration for s in self.scene.stages if s.duration), default=1.0)
+            dt, why = span / 100.0, "time.end / 100 (no velocity scale)"
+        return dt, why
+
+
+def _particle_rate(sim, hmin: float) -> float:
+    st = sim.particles
+    surface = np.abs(st.velocity).sum(axis=1) + np.abs(st.angular_velocity).sum(axis=1) * st.radius
+    rate = float(np.max(surface, initial=0.0)) * 3.0 / hmin
+    acc = np.linalg.norm(sim.forcing.last_acceleration, axis=1)
+    free = st.constraint != FIXED
+    g = float(np.linalg.norm(sim.gravity_now))
+    buoy = g * np.abs(1.0 - sim.rho / st.density)
+    amax = float(np.max(np.maximum(acc, buoy)[free], initial=0.0))
+    if amax > 0:
+        rate = max(rate, 1.0 / math.sqrt(hmin / amax))
+    return rate
+
+
+def _driving_velocity_scale(scene, grid) -> float:
+    """A velocity bound known before the flow develops (for dt: auto from rest)."""
+    scales = [float(np.max(np.abs(grid.wall_velocity)))]
+    if scene.driving.kind == "bulk_velocity":
+        scales.append(2.5 * abs(scene.driving.value))  # u_max <= 2.1 u_bulk in a square duct
+    elif scene.driving.kind == "pressure_gradient":
+        walls = [L for L, p in zip(grid.lengths, grid.periodic) if not p]
+        if walls:  # plane Poiseuille maximum, an upper bound for any duct of that height
+            scales.append(abs(scene.driving.value) * min(walls) ** 2 / (8 * scene.fluid.viscosity))
+    return max(scales)
