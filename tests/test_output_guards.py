@@ -10,7 +10,7 @@ from output_scenes import dry_scene
 
 from ibmflow.config.loader import load_scene
 from ibmflow.output.checkpoint import read_checkpoint
-from ibmflow.runner import run_scene
+from ibmflow.run import run_scene
 from ibmflow.simulation import InstabilityError, Simulation
 
 TGV = ["domain.cells=[16,16,2]", "time.steps=6"]

@@ -136,7 +136,7 @@ def _run_locked(args, scene, out: Path) -> int:
     from ibmflow.output.atomic import write_json
     from ibmflow.output.folder import clear, earlier_outputs, remove_temporaries
     from ibmflow.output.rerun_stream import MissingExtra
-    from ibmflow.runner import run_scene
+    from ibmflow.run import run_scene
     from ibmflow.simulation import InstabilityError
 
     if args.restart is not None:  # before anything in the folder changes

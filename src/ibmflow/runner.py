@@ -1,75 +1,126 @@
-"""``run_scene``: a scene with its outputs, progress lines and signal handling."""
+"""One ``ibmflow run`` child process per case, shared by ``ibmflow compare`` and ``ibmflow study``.
+
+Each child gets its thread share (NUMBA_NUM_THREADS, OMP_NUM_THREADS and ``--threads``), a log
+file in its folder, an optional timeout, and a stop event: when it is set the child gets SIGINT
+(it saves a checkpoint and ends) and SIGKILL if it outlasts STOP_GRACE.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
 from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
 
-from ibmflow.config.scene import BaseScene
-from ibmflow.progress import ProgressPrinter
-from ibmflow.simulation import Simulation
+STOP_GRACE = 30.0  # seconds a child has to save its state after SIGINT before it is killed
 
 
-def run_scene(scene: BaseScene, threads: int | None = None, progress_every: int | None = None,
-              stream=None, out_dir=None, rerun: str | None = None,
-              restart=None) -> tuple[Simulation, dict]:
-    """Run a scene with the outputs its ``output`` section asks for (written under ``out_dir``);
-    ``rerun`` overrides the Rerun target, ``restart`` is a checkpoint to continue from."""
-    from ibmflow.output.wiring import install_outputs
+def threads_per_job(jobs: int, threads: int | None) -> int:
+    if threads is not None:
+        return threads
+    return max(1, (os.cpu_count() or 1) // jobs)
 
-    sim = Simulation(scene, threads)
-    if restart is not None:  # before the writers start: they pick up the files it left
-        sim.restore(restart)
-    every = scene.output.progress.every if progress_every is None else progress_every
-    printer = None
-    if every:
-        printer = ProgressPrinter(stream, every)
-        sim.add_callback(printer, 1, "progress")
-    outputs = install_outputs(sim, scene.output, out_dir, rerun=rerun)
-    ok = False
-    if printer is not None:
-        printer.arm()
-    with _stop_on_signals(sim):
+
+def wait_child(proc, timeout: float | None, stop) -> str:
+    """Wait for ``proc``: '' when it ended, 'timeout', or 'stopped' (``stop`` was set: the child
+    got SIGINT, so it saves a checkpoint, and SIGKILL if it outlasts STOP_GRACE)."""
+    end = None if timeout is None else time.monotonic() + timeout
+    while True:
         try:
-            summary = sim.run()
-            ok = sim.interrupted is None
-        finally:
-            if printer is not None and printer._timer is not None:
-                printer._timer.cancel()  # also when the run failed before its first step ended
-            outputs.close(sim, ok)  # interrupted: the writers write out what they hold
-    if sim.interrupted is not None:
-        from ibmflow.output.wiring import save_interrupt_checkpoint
-
-        summary["interrupted"] = sim.interrupted
-        summary["checkpoint"] = str(save_interrupt_checkpoint(sim, out_dir))
-    if printer is not None:
-        printer.arm = None  # nothing after the run
-        if printer._timer is not None:
-            printer._timer.cancel()
-        if printer.wrote and printer.tty:
-            printer.stream.write("\n")
-    return sim, summary
+            proc.wait(timeout=0.2)
+            return ""
+        except subprocess.TimeoutExpired:
+            pass
+        if stop is not None and stop.is_set():
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=STOP_GRACE)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            return "stopped"
+        if end is not None and time.monotonic() > end:
+            proc.kill()
+            proc.wait()
+            return "timeout"
 
 
 @contextmanager
-def _stop_on_signals(sim: Simulation):
-    """SIGINT and SIGTERM end the run after the step in progress (its state is whole); a second
-    SIGINT stops it at once."""
-    import signal
-    import threading
-
+def stop_on_signals(stop):
+    """SIGINT and SIGTERM set ``stop``: runs not started are cancelled, running ones are asked
+    to save their state and end."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-
-    def stop(signum, frame):
-        name = signal.Signals(signum).name
-        if sim.interrupted is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        sim.interrupted = name
-
-    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@dataclass
+class CaseResult:
+    status: str
+    rc: int | None = None
+    summary: dict = field(default_factory=dict)
+    message: str = ""
+
+
+def run_time(summary: dict) -> float:
+    """Stepping time without the first step (which compiles or loads the kernels)."""
+    s = summary
+    if s.get("ns_per_cell_step") and s.get("steps", 0) > 1:
+        return s["ns_per_cell_step"] * s["ncells"] * (s["steps"] - 1) * 1e-9
+    return float(s.get("wall_time_s", math.nan))
+
+
+def run_case(scene: str, sets: list[str], folder: Path, threads: int, timeout: float | None,
+             stop=None, extra: list[str] = ()) -> CaseResult:
+    """``ibmflow run scene --set ...`` in ``folder`` (log.txt there) and what came of it."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "ibmflow", "run", scene, "--out", str(folder), "--quiet",
+           "--progress", "0", "--threads", str(threads), *extra]
+    for s in sets:
+        cmd += ["--set", s]
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
+    with open(folder / "log.txt", "w") as log:
+        log.write(" ".join(cmd) + "\n")
+        log.flush()
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        how = wait_child(proc, timeout, stop)
+    res = CaseResult("pending", proc.returncode)
+    if how == "timeout":
+        res.status, res.message = "timeout", f"no result within {timeout:g} s (killed)"
+        return res
+    summary = folder / "summary.json"
+    if res.rc == 0 and summary.exists():
+        res.summary = json.loads(summary.read_text())
+        res.status = "ok"
+    elif res.rc == 130:
+        res.status = "interrupted"
+        if summary.exists():
+            res.summary = json.loads(summary.read_text())
+            res.message = (f"stopped at step {res.summary.get('steps')}; continue it with "
+                           f"--restart {res.summary.get('checkpoint')}")
+        else:
+            res.message = "stopped before its first step"
+    elif how == "stopped" and res.rc == -signal.SIGINT:  # before it could catch the signal
+        res.status, res.message = "interrupted", "stopped before its first step"
+    elif res.rc is not None and res.rc < 0:
+        res.status = "killed"
+        res.message = f"killed by {signal.Signals(-res.rc).name}"
+    else:
+        res.status = {2: "invalid", 3: "unstable"}.get(res.rc, "failed")
+        lines = (folder / "log.txt").read_text().strip().splitlines()
+        res.message = lines[-1] if len(lines) > 1 else f"exit status {res.rc}"
+    return res
