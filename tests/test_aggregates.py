@@ -11,8 +11,8 @@ import pytest
 from pydantic import ValidationError
 
 from ibmflow.config.loader import ConfigError, load_scene
-from ibmflow.config.particles import (ParticlesConfig, aggregate_report, build_particles,
-                                      describe_aggregates)
+from ibmflow.config.particles import ParticlesConfig, aggregate_report, describe_aggregates
+from ibmflow.config.placement import build_particles
 from ibmflow.particles.aggregate import random_rotation
 
 R = 0.5e-6

@@ -120,3 +120,44 @@ def test_no_source_file_over_the_limit():
     long = {str(p.relative_to(SRC)): n for p in PACKAGE.rglob("*.py")
             if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert long == {}
+
+
+def test_the_dem_sweeps_compile_without_reference_counting():
+    # dem/loop.py compiles its per-pair and per-particle sweeps with numba's private option
+    # _nrt=False (no atomic increment/decrement per array use): check that it took effect in the
+    # compiled code, and that without it the same function does count references
+    import numba
+    import numpy as np
+    from numba import njit
+
+    from ibmflow.dem import DemSolver
+    from ibmflow.dem import loop
+    from ibmflow.interactions.spring_dashpot import SpringDashpot
+    from ibmflow.particles import ParticleState
+
+    if not loop.NO_REFCOUNT:
+        pytest.skip("this numba has no _nrt option: the loop compiles with reference counting")
+    r = 0.5e-6
+    st = ParticleState(position=[[1e-6, 2e-6, 2e-6], [2.05e-6, 2e-6, 2e-6]],
+                       velocity=[[1e-3, 0, 0], [0, 0, 0]], angular_velocity=np.zeros((2, 3)),
+                       radius=[r, r], density=[2500.0, 2500.0], constraint=[0, 0])
+    params = SpringDashpot.Params(**SpringDashpot.example)
+    dem = DemSolver(st, [params], [4e-6] * 3, [True] * 3)
+    dt, z = 1e-9, np.zeros((1, 3))
+    args = {"_pair_forces": (dem._x, dem._v, dem._w, dem._ri, dem._invmi, dem._P, dem.lengths,
+                             dem.periodic, dem._pairs, dem.rows, dem.hist, dem.cut, dt, dem._fci,
+                             dem._tci),
+            "_sweep": (True, dt, dem._x, dem._v, dem._w, dem._ri, dem._invmi, dem._invii,
+                       dem._coni, 0, z, z, np.array([[1.0, dt / 2, 1.0, dt / 2]]), dem._P,
+                       dem.lengths, dem.periodic, dem.walls, dem.wall_velocity, dem.wall_hist,
+                       dem.cut, dem._fci, dem._tci, dem._vp, dem._wp)}
+    for name, values in args.items():
+        compiled = getattr(dem._mod, name)
+        assert compiled.targetoptions.get("_nrt") is False, name
+        sig = tuple(numba.typeof(v) for v in values)
+        fresh = njit(**loop.NO_REFCOUNT)(compiled.py_func)
+        fresh.compile(sig)
+        assert "NRT_incref" not in fresh.inspect_llvm(sig), name
+        counted = njit(compiled.py_func)
+        counted.compile(sig)
+        assert "NRT_incref" in counted.inspect_llvm(sig), name

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from ibmflow.config.particles import ParticlesConfig, build_particles
-from ibmflow.dem import DemSolver, run_dry
+from ibmflow.config.particles import ParticlesConfig
+from ibmflow.config.placement import build_particles
+from ibmflow.dem import DemSolver
 from ibmflow.interactions.spring_dashpot import SpringDashpot
 from ibmflow.particles import ParticleState
 
@@ -110,8 +111,9 @@ def test_dry_settling_into_a_packing():
     z0 = s.position[:, 2].mean()
     # strong gravity: free-fall speeds ~ 1 m/s; settled means ~1000 times slower (spheres may
     # keep rolling: the contact model has no rolling resistance)
-    dem = run_dry(s, [CONTACT], [6e-6] * 3, [True, True, False], gravity=(0, 0, -1e6),
-                  t_end=2e-4, settle_velocity=1e-3)
+    dem = DemSolver(s, [CONTACT], [6e-6] * 3, [True, True, False], gravity=(0, 0, -1e6))
+    while dem.time < 2e-4 and not (dem.time > 0 and np.abs(s.velocity).max() < 1e-3):
+        dem.advance(50 * dem.contact_time())  # outer steps of 50 contact times, until settled
     assert s.position[:, 2].mean() < z0
     assert np.all(s.position[:, 2] > R * 0.99)  # on the floor, overlaps small
     assert np.abs(s.velocity).max() < 2e-3

@@ -16,7 +16,7 @@ import yaml
 
 from ibmflow.cli import main
 from ibmflow.config.loader import ConfigError, load_scene
-from ibmflow.dem import DemSolver, run_dry
+from ibmflow.dem import DemSolver
 from ibmflow.dem.limits import SubstepLimitError
 from ibmflow.fluid.timestepper import viscous_dt_limit
 from ibmflow.grid import Grid
@@ -196,14 +196,6 @@ def test_solver_refuses_an_advance_beyond_its_bound():
     assert np.array_equal(s.position, x0) and dem.time == 0.0  # nothing stepped
     dem.advance(1e-7 * 10 / n)
     assert dem.substeps == 10
-
-
-def test_run_dry_keeps_its_default_outer_step_within_the_bound():
-    dem = run_dry(pair(), [CONTACT], [4e-6] * 3, [True] * 3, (0, 0, 0), t_end=2e-8, max_substeps=7)
-    assert dem.substeps <= 7 and dem.time == pytest.approx(2e-8)
-    with pytest.raises(SubstepLimitError):
-        run_dry(pair(), [CONTACT], [4e-6] * 3, [True] * 3, (0, 0, 0), t_end=2e-7, dt=1e-7,
-                max_substeps=7)
 
 
 def test_screened_double_layer_is_van_der_waals():

@@ -11,10 +11,12 @@ import pytest
 from ibmflow.config.loader import ConfigError, load_scene
 from ibmflow.diagnostics.particle_references import (ZICK_HOMSY, hofmann_torque_ratio,
                                                      sangani_acrivos_drag)
+from ibmflow.registry import REGISTRIES
 from ibmflow.simulation import Simulation
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SCHEMES = ["volume_fraction", "direct_forcing", "ghost_cell"]
+# every registered scheme, plugins included (each must run with its default parameters)
+SCHEMES = REGISTRIES["forcing"].names()
 
 
 def run(name: str, *sets: str, threads: int = 2) -> Simulation:

@@ -1,4 +1,7 @@
-"""Every registered interaction model (built-ins and installed plugins): the contract, by loop."""
+"""Every registered interaction model (built-ins and installed plugins): the contract, by loop.
+
+Each model supplies its own ``example`` parameters, so a new model or plugin gets these tests with
+no edit here (test_a_temporary_plugin_gets_the_contract_tests)."""
 
 import math
 
@@ -12,21 +15,17 @@ from ibmflow.registry import REGISTRIES
 R = 0.5e-6
 M = 4 / 3 * math.pi * R**3 * 2500.0
 
-EXAMPLE_PARAMS = {
-    "spring_dashpot": dict(normal_stiffness=1.0, restitution=0.9, friction=0.3),
-    "van_der_waals": dict(hamaker=1e-22, cutoff=4e-10, outer_range=50e-9),
-    "dlvo": dict(hamaker=1e-20, cutoff=4e-10, outer_range=100e-9, surface_potential=0.05,
-                 ionic_strength=1e-3),
-    "lubrication": dict(viscosity=8.5e-3, inner_cutoff=5e-9, outer_range=50e-9),
-    "hertz_mindlin": dict(youngs_modulus=1e6, poisson_ratio=0.3, restitution=0.9, friction=0.3),
-}
+NAMES = REGISTRIES["interactions"].names()
 
 
 def example(name):
-    return REGISTRIES["interactions"].get(name).Params(**EXAMPLE_PARAMS[name])
+    cls = REGISTRIES["interactions"].get(name)
+    assert isinstance(getattr(cls, "example", None), dict), \
+        f"{name} supplies no example parameters (a dict attribute 'example')"
+    return cls.Params(**cls.example)
 
 
-@pytest.fixture(params=[n for n in REGISTRIES["interactions"].names() if n in EXAMPLE_PARAMS])
+@pytest.fixture(params=NAMES)
 def model(request):
     return request.param, REGISTRIES["interactions"].get(request.param)
 
@@ -59,7 +58,8 @@ def test_force_along_normal_and_frame_independent(model):
     # central, head-on: the force is parallel to n and turns with it
     name, cls = model
     p = example(name)
-    h = -1e-10 if name in ("spring_dashpot", "hertz_mindlin") else 2e-9
+    # a long-range model acts at a gap, a contact model at an overlap
+    h = 2e-9 if np.any(call(cls, p, 2e-9, v=(-1e-3, 0, 0)) != 0.0) else -1e-10
     f1 = call(cls, p, h, n=(1, 0, 0), v=(-1e-3, 0, 0))
     f2 = call(cls, p, h, n=(0, 0, -1), v=(0, 0, 1e-3))
     assert f1[1] == f1[2] == 0.0
@@ -92,12 +92,12 @@ def test_unknown_kind_names_the_registered_ones():
 def test_bad_input_names_the_field(name, field, value):
     cls = REGISTRIES["interactions"].get(name)
     with pytest.raises(ValidationError, match=field):
-        cls.Params(**{**EXAMPLE_PARAMS[name], field: value})
+        cls.Params(**{**cls.example, field: value})
 
 
 def test_lubrication_requires_viscosity():
     cls = REGISTRIES["interactions"].get("lubrication")
-    args = dict(EXAMPLE_PARAMS["lubrication"])
+    args = dict(cls.example)
     del args["viscosity"]
     with pytest.raises(ValidationError, match="viscosity"):
         cls.Params(**args)
@@ -109,3 +109,72 @@ def test_unit_strings_and_yaml_floats():
     assert p.hamaker == pytest.approx(1e-22, rel=1e-15)
     assert p.cutoff == pytest.approx(4e-10, rel=1e-15)
     assert p.outer_range == 1e-8
+
+
+PLUGIN = """
+from typing import Literal
+
+import numpy as np
+from numba import njit
+
+from ibmflow.config.base import Model
+from ibmflow.interactions import Interaction
+
+
+@njit(cache=False)
+def _pair(P, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, off):
+    if h >= P[1]:
+        return 0.0, 0.0, 0.0
+    f = P[0] * (P[1] - h)
+    return f * nx, f * ny, f * nz
+
+
+class Soft(Interaction):
+    class Params(Model):
+        kind: Literal["soft_test"] = "soft_test"
+        stiffness: float = 1e-3
+        range: float = 1e-6
+
+    example = dict(stiffness=1e-3, range=1e-6)
+    history_size = 0
+    pair = staticmethod(_pair)
+
+    @staticmethod
+    def pack(params):
+        return np.array([params.stiffness, params.range])
+
+    @staticmethod
+    def reach(params, rmax):
+        return REACH * params.range
+
+    @staticmethod
+    def max_dt(params, meff, reff, steps_per_contact):
+        return 1e-3
+"""
+
+
+@pytest.mark.parametrize("reach, passes", [(1.0, True), (0.5, False)])
+def test_a_temporary_plugin_gets_the_contract_tests(tmp_path, reach, passes):
+    # an interaction plugin installed for this test only (an entry point in a fake
+    # distribution): this file's tests run on it with no edit; with a reach shorter than its
+    # range (a force beyond the reach) its contract test fails
+    import subprocess
+    import sys
+
+    pkg = tmp_path / "soft_plugin_test.py"
+    pkg.write_text(PLUGIN.replace("REACH", repr(reach)))
+    dist = tmp_path / "soft_plugin_test-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: soft-plugin-test\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(
+        "[ibmflow.interactions]\nsoft_test = soft_plugin_test:Soft\n")
+    env = dict(__import__("os").environ, PYTHONPATH=str(tmp_path))
+    env.pop("IBMFLOW_DISABLE_PLUGIN_AUTOLOAD", None)
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           "-k", "soft_test and not temporary", __file__, "-rA"],
+                          capture_output=True, text=True, env=env, timeout=600,
+                          cwd=str(tmp_path))
+    out = done.stdout + done.stderr
+    ran = [line for line in out.splitlines() if "[soft_test]" in line]
+    assert any("test_contract[soft_test]" in line for line in ran), out[-3000:]
+    assert (done.returncode == 0) == passes, out[-3000:]

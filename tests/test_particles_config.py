@@ -5,7 +5,8 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from ibmflow.config.particles import ParticlesConfig, build_particles
+from ibmflow.config.particles import ParticlesConfig
+from ibmflow.config.placement import build_particles
 from ibmflow.particles.state import FIXED, LATERAL_FIXED
 
 BOX = [10e-6, 10e-6, 10e-6]

@@ -22,7 +22,7 @@ import pytest
 from ibmflow.config.loader import ConfigError, load_scene
 from ibmflow.registry import REGISTRIES
 from ibmflow.study.config import Grid
-from ibmflow.study.engine import scene_value
+from ibmflow.study.plan import scene_value
 from ibmflow.study.expr import ExprError, parse
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -350,7 +350,8 @@ def test_the_documented_study_plans_as_described(tmp_path):
     searches without running anything: Re = 20 gives duct_lift's own bulk velocity, and the
     bracket end z/h = 0.8, a grid value, is the grid's run (one run, both origins)."""
     from ibmflow.study.config import load_study
-    from ibmflow.study.engine import Engine, Planner
+    from ibmflow.study.engine import Engine
+    from ibmflow.study.plan import Planner
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "study.md").read_text()
     text = doc.split("```yaml\n", 1)[1].split("```", 1)[0]
@@ -383,7 +384,8 @@ def test_the_seed_lift_studies_plan_the_seed_s_case(tmp_path, name, grid, search
     the middle of the top wall, 10 (coarse: 5) cells per diameter, every scheme; planned without
     running anything, every point's scene valid."""
     from ibmflow.study.config import load_study
-    from ibmflow.study.engine import Engine, Planner
+    from ibmflow.study.engine import Engine
+    from ibmflow.study.plan import Planner
 
     path = STUDIES / name
     study, exprs, constants = load_study(path)
@@ -416,7 +418,8 @@ def test_the_seed_rheology_studies_plan_the_seed_s_case(tmp_path):
     (gamma = u_wall / (H/2)), a shear stage of strain 0.5 after the rest; every point's scene
     valid. The aggregates' study needs its dry packing first and says so, naming the field."""
     from ibmflow.study.config import load_study
-    from ibmflow.study.engine import Engine, Planner
+    from ibmflow.study.engine import Engine
+    from ibmflow.study.plan import Planner
 
     path = STUDIES / "seed_rheology.yaml"
     study, exprs, constants = load_study(path)

@@ -68,10 +68,10 @@ def _fluid(m: Model, scene: BaseScene, threads: int) -> None:
 
 
 def _particles(m: Model, scene: BaseScene) -> None:
-    from ibmflow.config.particles import build_particles
+    from ibmflow.config.placement import scene_particles
 
     dom = scene.domain
-    m.particles = build_particles(scene.particles, dom.lengths, dom.periodic)
+    m.particles = scene_particles(scene)
     if scene.interactions:
         from ibmflow.dem import DemSolver
 

@@ -1,8 +1,21 @@
-"""Periodic boxes: the minimum image of a separation, positions wrapped into the box."""
+"""Periodic boxes: the minimum image of a separation, positions wrapped into the box; ``near``
+for kernels, the others for arrays."""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def near(d, length, periodic):
+    """Minimum image of a difference of two wrapped coordinates (|d| < length), in a kernel."""
+    if periodic:
+        if d > 0.5 * length:
+            d -= length
+        elif d < -0.5 * length:
+            d += length
+    return d
 
 
 def image(d, length: float):

@@ -60,7 +60,8 @@ class Stopwatch:
 
 class Simulation:
     def __init__(self, scene: BaseScene, threads: int | None = None):
-        from ibmflow.config.loader import ConfigError, cross_check
+        from ibmflow.config.checks import cross_check
+        from ibmflow.config.loader import ConfigError
 
         errors = cross_check(scene)
         if errors:

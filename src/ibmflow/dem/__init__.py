@@ -1,6 +1,5 @@
 """Discrete-element sub-stepping of the particles (contacts, adhesion, lubrication)."""
 
-from ibmflow.dem.dry import run_dry
 from ibmflow.dem.solver import DemSolver
 
-__all__ = ["DemSolver", "run_dry"]
+__all__ = ["DemSolver"]

@@ -64,8 +64,16 @@ def _source(models: list[type]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# the modules whose kernels the template calls (numba's cache does not see their changes)
+HELPERS = ("particles/motion.py", "particles/neighbours.py", "periodic.py")
+
+
 def _fingerprint(models: list[type], text: str) -> str:
     h = hashlib.sha256(text.encode())
+    src = Path(__file__).parents[1]
+    for name in HELPERS:
+        h.update((src / name).read_bytes())
+    h.update((Path(__file__).parent / "history.py").read_bytes())
     for cls in models:
         try:
             h.update(Path(inspect.getsourcefile(cls)).read_bytes())

@@ -24,7 +24,9 @@ import numpy as np
 from numba import njit
 
 from ibmflow.dem.history import carry_history, remap_history
+from ibmflow.particles.motion import FIXED, constrained
 from ibmflow.particles.neighbours import neighbour_rows, sorted_neighbours
+from ibmflow.periodic import near
 
 HAS_MODELS = False
 pair_force = None
@@ -32,9 +34,10 @@ pair_force = None
 # the skin, so the cell order of the others changes little in between
 RENUMBER_EVERY = 8
 
-# The sweeps below allocate nothing: compiled without numba's reference counting, which
-# otherwise costs an atomic increment and decrement of each model's parameter array and of the
-# history per pair and model (numba's private option; ignored where it does not exist).
+# The sweeps and the wall forces they call allocate nothing: compiled without numba's reference
+# counting, which otherwise costs an atomic increment and decrement of each model's parameter
+# array and of the history per pair, wall and model (numba's private option; ignored where it
+# does not exist; tests/test_architecture.py checks that it took effect).
 try:
     from numba.core.cpu import CPUTargetOptions
 
@@ -43,18 +46,7 @@ except ImportError:  # pragma: no cover
     NO_REFCOUNT = {}
 
 
-@njit(cache=True, inline="always")
-def near(d, length, periodic):
-    """Minimum image of a difference of two wrapped coordinates (|d| < length)."""
-    if periodic:
-        if d > 0.5 * length:
-            d -= length
-        elif d < -0.5 * length:
-            d += length
-    return d
-
-
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def _wall_force(P, wl, h, ri, mass, vx, vy, vz, wx, wy, wz, wall_vel, wall_hist, k, dt):
     """Force and torque of wall wl (2 axis + side) at gap h on a sphere of radius ri moving at
     (vx, vy, vz), spinning at (wx, wy, wz)."""
@@ -74,7 +66,7 @@ def _wall_force(P, wl, h, ri, mass, vx, vy, vz, wx, wy, wz, wall_vel, wall_hist,
             -ri * (ny * fz - nz * fy), -ri * (nz * fx - nx * fz), -ri * (nx * fy - ny * fx))
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall_hist, cut, dt,
                  fc, tc):
     """Set fc[i], tc[i] to the forces of the walls on sphere i (zero if none reaches it).
@@ -217,7 +209,7 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
     onerel = relax.shape[0] == 1
     for i in range(pos.shape[0]):
         con = constraint[i]
-        if con == 1:
+        if con == FIXED:
             for a in range(3):
                 vp[i, a] = vel[i, a]
                 wp[i, a] = omg[i, a]
@@ -237,14 +229,10 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
             v = vel[i, a]
             w = omg[i, a]
             if close:
-                v = ev * v + ga
+                v = constrained(ev * v + ga, con, a, flow_axis)
                 w = ew * w + ta
-                if con == 2 and a != flow_axis:
-                    v = 0.0
-            v = ev * v + ga
+            v = constrained(ev * v + ga, con, a, flow_axis)
             w = ew * w + ta
-            if con == 2 and a != flow_axis:
-                v = 0.0
             vel[i, a] = v
             omg[i, a] = w
             v2 += v * v
@@ -253,10 +241,7 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
             if periodic[a] and (x < 0.0 or x >= la):
                 x -= la * math.floor(x / la)
             pos[i, a] = x
-            u = ev * v + ga
-            if con == 2 and a != flow_axis:
-                u = 0.0
-            vp[i, a] = u
+            vp[i, a] = constrained(ev * v + ga, con, a, flow_axis)
             wp[i, a] = ew * w + ta
         v2max = max(v2max, v2)
         if HAS_MODELS:  # wall forces start the force sums (_wall_forces, inlined)
@@ -297,13 +282,13 @@ def _kick(vel, omg, fc, tc, aext, bext, relax, invm, invi, constraint, flow_axis
     onerel = relax.shape[0] == 1
     for i in range(vel.shape[0]):
         con = constraint[i]
-        if con == 1:
+        if con == FIXED:
             continue
         e = 0 if one else i
         q = 0 if onerel else i
         for a in range(3):
             v = relax[q, 0] * vel[i, a] + relax[q, 1] * (fc[i, a] * invm[i] + aext[e, a])
-            vel[i, a] = 0.0 if (con == 2 and a != flow_axis) else v
+            vel[i, a] = constrained(v, con, a, flow_axis)
             omg[i, a] = relax[q, 2] * omg[i, a] + relax[q, 3] * (tc[i, a] * invi[i] + bext[e, a])
 
 

@@ -1,7 +1,7 @@
 """DEM sub-stepping of a ParticleState under the registered interaction models.
 
 ``advance(dt_outer)`` takes as many equal sub-steps as the stiffest model needs: a contact of
-duration t_c = pi sqrt(m*/k_n) gets ``steps_per_contact`` of them (issue 4), so the fluid step
+duration t_c = pi sqrt(m*/k_n) gets ``steps_per_contact`` of them, so the fluid step
 never shrinks for a stiff contact. With ``max_substeps`` an outer step that needs more sub-steps
 is refused (``SubstepLimitError``), never clamped (``limits.py``). The sub-steps are velocity
 Verlet (kick-drift-kick) with the forces evaluated at velocities predicted to the end of the step
@@ -21,6 +21,7 @@ import numpy as np
 from ibmflow.dem.codegen import dem_module
 from ibmflow.dem.limits import (SubstepLimitError, model_steps, pair_scales, substep_errors,
                                 substeps_needed)
+from ibmflow.particles.motion import hold
 from ibmflow.particles.state import FIXED, ParticleState
 from ibmflow.registry import REGISTRIES, PluginError, plugin_call
 
@@ -281,14 +282,7 @@ class DemSolver:
         self._tc[self.perm] = self._tci
 
     def _hold_constraints(self) -> None:
-        s = self.state
-        fixed = s.constraint == FIXED
-        s.velocity[fixed] = 0.0
-        s.angular_velocity[fixed] = 0.0
-        lateral = s.constraint == 2
-        for a in range(3):
-            if a != s.flow_axis:
-                s.velocity[lateral, a] = 0.0
+        hold(self.state)
 
     # ---- diagnostics and checkpoints --------------------------------------------------------
     def contact_force(self) -> tuple[np.ndarray, np.ndarray]:

@@ -90,9 +90,9 @@ class ForcingScheme:
         errors = []
         if scene.particles is None or not scene.fluid:
             return errors
-        from ibmflow.config.particles import build_particles
+        from ibmflow.config.placement import scene_particles
 
-        st = build_particles(scene.particles, scene.domain.lengths, scene.domain.periodic)
+        st = scene_particles(scene)
         from ibmflow.particles.state import FREE, LATERAL_FIXED
 
         free = np.isin(st.constraint, (FREE, LATERAL_FIXED))  # moved by the hydrodynamic force

@@ -19,8 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from ibmflow.forcing import geometry as geo
-from ibmflow.particles.state import FIXED, FREE, LATERAL_FIXED, ParticleState
-from ibmflow.periodic import minimum_image, wrap
+from ibmflow.particles.motion import mobility, newton_euler
+from ibmflow.particles.state import FIXED, ParticleState
+from ibmflow.periodic import minimum_image
 
 
 class ParticleCoupling:
@@ -145,13 +146,7 @@ class ParticleCoupling:
         self._ext = (weight + mv[:, None] * self._accel + lin + fc,
                      iv[:, None] * self._alpha + ang + tc)
         self._meff = (st.mass + mv, st.inertia + iv)
-        free = np.isin(st.constraint, (FREE, LATERAL_FIXED)).astype(float)
-        moves = np.repeat(free[:, None], 3, axis=1)
-        lateral = st.constraint == LATERAL_FIXED
-        for a in range(3):
-            if a != st.flow_axis:
-                moves[lateral, a] = 0.0
-        self._moves = (moves, free)
+        self._moves = mobility(st)
 
     def _stage_motion(self):
         """Velocities before this stage's impulse (the stages so far, the known forces over the
@@ -234,25 +229,12 @@ class ParticleCoupling:
                 self.rotation_coefficient if large else None)
 
     def move(self, dt: float) -> None:
-        """Newton–Euler with the step's hydrodynamic impulse and buoyancy-corrected gravity."""
+        """Newton–Euler with the step's hydrodynamic impulse and buoyancy-corrected gravity
+        (seed ch. 5: a lateral-fixed sphere's cross-section velocity is zero every step)."""
         st, g = self.state, self.grid
-        m, inertia = st.mass, st.inertia
-        weight = (m - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
-        v_old = st.velocity.copy()
-        driven = np.isin(st.constraint, (FREE, LATERAL_FIXED))  # prescribed: velocities held
-        dv = dt * (self.motion_force + weight) / m[:, None]
-        st.velocity[driven] += dv[driven]
-        st.angular_velocity[driven] += (dt * self.motion_torque / inertia[:, None])[driven]
-        lateral = st.constraint == LATERAL_FIXED
-        if np.any(lateral):
-            # seed ch. 5: the cross-section velocity components are set to zero every step
-            keep = np.zeros(3, bool)
-            keep[st.flow_axis] = True
-            st.velocity[np.ix_(lateral, ~keep)] = 0.0
-        step = 0.5 * dt * (v_old + st.velocity)
-        step[st.constraint == FIXED] = 0.0
-        st.position += step
-        wrap(st.position, g.lengths, g.periodic)
+        weight = (st.mass - self.rho_f * st.volume)[:, None] * self.gravity[None, :]
+        newton_euler(st, self.motion_force + weight, self.motion_torque, dt, g.lengths,
+                     g.periodic)
 
     def end_motion(self, dt: float) -> None:
         """The accelerations the particles actually had this step (constraints and contacts

@@ -11,15 +11,17 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numba import prange
 
 from ibmflow.periodic import minimum_image
-from numba import prange
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
 
-def node_offset(comp: int, axis: int) -> float:
-    """Ghosted index i of component ``comp`` sits at (i + offset) * h along ``axis``."""
+@nb.njit(cache=True, inline="always")
+def node_offset(comp, axis):
+    """Ghosted index i of velocity component ``comp`` (MAC grid: on the faces normal to it, at
+    cell centres along the other axes) sits at (i + offset) * h along ``axis``."""
     return 0.0 if comp == axis else -0.5
 
 
@@ -85,9 +87,9 @@ def volume_fractions(position, radius, origin, spacing, B, alpha):
         p = task // 3
         c = task % 3
         r = radius[p]
-        ox = (origin[p, c, 0] + (0.0 if c == 0 else -0.5)) * hx - position[p, 0]
-        oy = (origin[p, c, 1] + (0.0 if c == 1 else -0.5)) * hy - position[p, 1]
-        oz = (origin[p, c, 2] + (0.0 if c == 2 else -0.5)) * hz - position[p, 2]
+        ox = (origin[p, c, 0] + node_offset(c, 0)) * hx - position[p, 0]
+        oy = (origin[p, c, 1] + node_offset(c, 1)) * hy - position[p, 1]
+        oz = (origin[p, c, 2] + node_offset(c, 2)) * hz - position[p, 2]
         # signed distance on the corner lattice (node +- h/2)
         phi = np.empty((B + 1, B + 1, B + 1))
         for i in range(B + 1):
@@ -141,13 +143,13 @@ def inside_momentum(u, v, w, position, origin, spacing, periodic, cells, B, alph
                                cells[0] - (1 if (c == 0 and not periodic[0]) else 0))
                 if I < 0:
                     continue
-                rx = (origin[p, c, 0] + i + (0.0 if c == 0 else -0.5)) * spacing[0] - position[p, 0]
+                rx = (origin[p, c, 0] + i + node_offset(c, 0)) * spacing[0] - position[p, 0]
                 for j in range(B):
                     J = wrap_index(origin[p, c, 1] + j, cells[1], periodic[1],
                                    cells[1] - (1 if (c == 1 and not periodic[1]) else 0))
                     if J < 0:
                         continue
-                    ry = (origin[p, c, 1] + j + (0.0 if c == 1 else -0.5)) * spacing[1] - position[p, 1]
+                    ry = (origin[p, c, 1] + j + node_offset(c, 1)) * spacing[1] - position[p, 1]
                     for k in range(B):
                         a = alpha[p, c, i, j, k]
                         if a == 0.0:
@@ -156,7 +158,7 @@ def inside_momentum(u, v, w, position, origin, spacing, periodic, cells, B, alph
                                        cells[2] - (1 if (c == 2 and not periodic[2]) else 0))
                         if K < 0:
                             continue
-                        rz = (origin[p, c, 2] + k + (0.0 if c == 2 else -0.5)) * spacing[2] - position[p, 2]
+                        rz = (origin[p, c, 2] + k + node_offset(c, 2)) * spacing[2] - position[p, 2]
                         val = a * f[I, J, K] * dV
                         lin[c] += val
                         add_moment(ang, c, rx, ry, rz, val)

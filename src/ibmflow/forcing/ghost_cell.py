@@ -1,9 +1,10 @@
 """Ghost-cell immersed boundary (Tseng & Ferziger 2003; Luo et al. 2016), as a discrete forcing.
 
 Inside each sphere, a node with at least one fluid node among its six neighbours (the reach of the
-second-order stencil) is a ghost node (Tseng & Ferziger 2003, seed fig. 2-2). For a ghost node G the boundary point IB is its
-projection on the surface and the mirror point M = 2 IB - G lies in the fluid; phi_M is
-interpolated trilinearly from the surrounding nodes (47)–(51), where a node of that stencil that is
+second-order stencil) is a ghost node (Tseng & Ferziger 2003; one layer, where the seed's fig. 2-2
+marks three). For a ghost node G the boundary point IB is its projection on the surface and the
+mirror point M = 2 IB - G lies in the fluid; phi_M is interpolated trilinearly from the 8
+surrounding nodes (the 3-D form of the seed's bilinear eqs. 47–51), where a node of that stencil that is
 itself inside the body is replaced by the boundary value (the reduced stencil of seed fig. 2-3),
 and phi_G = 2 phi_IB - phi_M (52). Deeper nodes take the rigid-body velocity. The values are imposed
 on the predicted velocity before the projection (Fadlun et al. 2000), and the impulse follows from
@@ -18,7 +19,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
+from ibmflow.forcing.geometry import add_moment, node_offset, rigid_velocity, wrap_index
 
 
 @nb.njit(cache=True, nogil=True)
@@ -59,7 +60,7 @@ def _particle_nodes(p, position, radius, origin, spacing, periodic, cells, B, co
                     ok = True
                     for a in range(3):
                         U = origin[p, c, a] + b[a]
-                        x[a] = (U + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
+                        x[a] = (U + node_offset(c, a)) * spacing[a] - position[p, a]
                         idx[a] = wrap_index(U, cells[a], periodic[a], _upper(c, a, cells, periodic))
                         if idx[a] < 0:
                             ok = False
@@ -91,7 +92,7 @@ def _particle_nodes(p, position, radius, origin, spacing, periodic, cells, B, co
                             m = 0
                             for a in range(3):
                                 xm = position[p, a] + x[a] * (r + depth) / d
-                                s = xm / spacing[a] - (0.0 if c == a else -0.5)
+                                s = xm / spacing[a] - node_offset(c, a)
                                 s0[a] = int(np.floor(s))
                                 t[a] = s - s0[a]
                             for di in range(2):
@@ -104,7 +105,7 @@ def _particle_nodes(p, position, radius, origin, spacing, periodic, cells, B, co
                                         for a in range(3):
                                             Ua = s0[a] + o[a]
                                             wgt *= t[a] if o[a] == 1 else 1.0 - t[a]
-                                            xa = (Ua + (0.0 if c == a else -0.5)) * spacing[a] - position[p, a]
+                                            xa = (Ua + node_offset(c, a)) * spacing[a] - position[p, a]
                                             dd += xa * xa
                                             ia = wrap_index(Ua, cells[a], periodic[a],
                                                             _upper(c, a, cells, periodic))

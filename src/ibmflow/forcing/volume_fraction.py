@@ -28,7 +28,7 @@ from pydantic import Field
 
 from ibmflow.config.base import Time
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.geometry import add_moment, rigid_velocity, wrap_index
+from ibmflow.forcing.geometry import add_moment, node_offset, rigid_velocity, wrap_index
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
@@ -63,9 +63,9 @@ def _particle_nodes(p, position, origin, spacing, periodic, cells, B, alpha, n, 
                         node[n, 2] = K
                         comp[n] = c
                         frac[n] = a
-                        rel[n, 0] = (origin[p, c, 0] + i + (0.0 if c == 0 else -0.5)) * spacing[0] - position[p, 0]
-                        rel[n, 1] = (origin[p, c, 1] + j + (0.0 if c == 1 else -0.5)) * spacing[1] - position[p, 1]
-                        rel[n, 2] = (origin[p, c, 2] + k + (0.0 if c == 2 else -0.5)) * spacing[2] - position[p, 2]
+                        rel[n, 0] = (origin[p, c, 0] + i + node_offset(c, 0)) * spacing[0] - position[p, 0]
+                        rel[n, 1] = (origin[p, c, 1] + j + node_offset(c, 1)) * spacing[1] - position[p, 1]
+                        rel[n, 2] = (origin[p, c, 2] + k + node_offset(c, 2)) * spacing[2] - position[p, 2]
                     n += 1
     return n - n0
 

@@ -24,9 +24,9 @@ from pydantic import Field, model_validator
 from scipy.optimize import brentq
 from scipy.special import lambertw
 
-from ibmflow.config.base import Energy, Length, Model
-from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
-from ibmflow.interactions.van_der_waals import check_ranges
+from ibmflow.config.base import Length
+from ibmflow.interactions.base import allowed_stiffness, bound_text, stiffness_dt
+from ibmflow.interactions.colloidal import Colloidal, ColloidalParams
 
 EPS0 = 8.8541878128e-12  # F/m
 KB = 1.380649e-23  # J/K
@@ -58,9 +58,13 @@ def dlvo_force(hamaker, cutoff, outer, kappa, z, reff, h):
     return -hamaker * reff / (6.0 * he * he) + kappa * reff * z * math.exp(-kappa * he)
 
 
+# the packed parameters by name (``pack``)
+HAMAKER, CUTOFF, OUTER, KAPPA, Z = range(5)
+
+
 @njit(cache=True)
 def dlvo_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
-    f = dlvo_force(p[0], p[1], p[2], p[3], p[4], reff, h)
+    f = dlvo_force(p[HAMAKER], p[CUTOFF], p[OUTER], p[KAPPA], p[Z], reff, h)
     return f * nx, f * ny, f * nz
 
 
@@ -144,15 +148,11 @@ def _stiffness(hamaker, cutoff, kappa, z, reff) -> tuple[float, float]:
     return hamaker * reff / (3.0 * cutoff**3), kd
 
 
-class DLVO(Interaction):
+class DLVO(Colloidal):
     """van der Waals plus double-layer repulsion, sphere-sphere and sphere-wall (seed ch. 1)."""
 
-    class Params(Model):
+    class Params(ColloidalParams):
         kind: Literal["dlvo"] = "dlvo"
-        hamaker: Annotated[Energy, Field(gt=0, description="Hamaker constant A")]
-        cutoff: Annotated[Length, Field(gt=0, description="h0: gaps below it count as h0")]
-        outer_range: Annotated[Length, Field(gt=0)] | None = Field(
-            None, description="gap beyond which the force is zero; default: the largest radius")
         surface_potential: float = Field(..., description="psi0 in V, eq. (33)")
         debye_length: Annotated[Length, Field(gt=0)] | None = Field(
             None, description="1/kappa; or give ionic_strength")
@@ -166,7 +166,7 @@ class DLVO(Interaction):
         def _check(self):
             if (self.debye_length is None) == (self.ionic_strength is None):
                 raise ValueError("give exactly one of debye_length and ionic_strength")
-            return check_ranges(self, "cutoff", "outer_range")
+            return self
 
         def debye(self) -> float:
             if self.debye_length is not None:
@@ -178,18 +178,17 @@ class DLVO(Interaction):
                                         self.relative_permittivity)
 
     pair = dlvo_pair
-    contact_repulsion = False
-    attractive = True
+
+    # parameters the contract tests use (tests/test_interactions_models.py)
+    example = dict(hamaker=1e-20, cutoff=4e-10, outer_range=100e-9, surface_potential=0.05,
+                   ionic_strength=1e-3)
 
     @staticmethod
     def pack(params) -> np.ndarray:
-        outer = math.inf if params.outer_range is None else params.outer_range
-        return np.array([params.hamaker, params.cutoff, outer, 1.0 / params.debye(), params.z()],
-                        dtype=np.float64)
-
-    @staticmethod
-    def reach(params, rmax):
-        return rmax if params.outer_range is None else params.outer_range
+        p = np.empty(5)
+        p[HAMAKER], p[CUTOFF], p[OUTER] = params.hamaker, params.cutoff, Colloidal.outer(params)
+        p[KAPPA], p[Z] = 1.0 / params.debye(), params.z()
+        return p
 
     @staticmethod
     def max_dt(params, meff, reff, steps_per_contact):

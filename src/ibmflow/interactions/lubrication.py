@@ -17,7 +17,7 @@ from pydantic import Field, model_validator
 
 from ibmflow.config.base import Length, Model, Viscosity
 from ibmflow.interactions.base import Interaction, bound_text
-from ibmflow.interactions.van_der_waals import check_ranges
+from ibmflow.interactions.colloidal import check_ranges
 
 
 @njit(cache=True)
@@ -28,9 +28,13 @@ def lubrication_force(viscosity, inner, outer, reff, h, vn):
     return -6.0 * math.pi * viscosity * reff * reff * vn * (1.0 / he - 1.0 / outer)
 
 
+# the packed parameters by name (``pack``)
+VISCOSITY, INNER, OUTER = range(3)
+
+
 @njit(cache=True)
 def lubrication_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
-    f = lubrication_force(p[0], p[1], p[2], reff, h, vx * nx + vy * ny + vz * nz)
+    f = lubrication_force(p[VISCOSITY], p[INNER], p[OUTER], reff, h, vx * nx + vy * ny + vz * nz)
     return f * nx, f * ny, f * nz
 
 
@@ -51,9 +55,14 @@ class Lubrication(Interaction):
     contact_repulsion = False
     attractive = False
 
+    # parameters the contract tests use (tests/test_interactions_models.py)
+    example = dict(viscosity=8.5e-3, inner_cutoff=5e-9, outer_range=50e-9)
+
     @staticmethod
     def pack(params) -> np.ndarray:
-        return np.array([params.viscosity, params.inner_cutoff, params.outer_range], dtype=np.float64)
+        p = np.empty(3)
+        p[VISCOSITY], p[INNER], p[OUTER] = params.viscosity, params.inner_cutoff, params.outer_range
+        return p
 
     @staticmethod
     def reach(params, rmax):

@@ -33,11 +33,15 @@ def damping_factor(restitution: float) -> float:
     return -2.0 * le / math.sqrt(math.pi**2 + le * le)
 
 
+# the packed parameters by name (``pack``); eta = c sqrt(m* k) (79) as c sqrt(k) sqrt(m*)
+KN, KT, MU, CSQRT_KN, CSQRT_KT = range(5)
+
+
 @njit(cache=True)
 def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
-    kn = p[0]
-    kt = p[1]
-    mu = p[3]
+    kn = p[KN]
+    kt = p[KT]
+    mu = p[MU]
     vn = vx * nx + vy * ny + vz * nz
     d = -h  # overlap
     a = 0.5 * abs(vn) * dt
@@ -50,7 +54,7 @@ def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c
     # in-contact fraction of the kick window
     phi = 1.0 if d >= a else (d + a) / (2.0 * a)
     sm = math.sqrt(meff) * phi
-    fn = kn * max(d, 0.0) - p[4] * sm * vn  # (75), (79): eta_n = c sqrt(m* k_n); > 0 repulsive
+    fn = kn * max(d, 0.0) - p[CSQRT_KN] * sm * vn  # (75), (79): eta_n = c sqrt(m* k_n); > 0 repulsive
     if d <= 0.0:
         return fn * nx, fn * ny, fn * nz
     vtx = vx - vn * nx
@@ -74,7 +78,7 @@ def spring_dashpot_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c
     ux = sx + vtx * dt  # (83)
     uy = sy + vty * dt
     uz = sz + vtz * dt
-    et = p[5] * sm  # eta_t = c sqrt(m* k_t)
+    et = p[CSQRT_KT] * sm  # eta_t = c sqrt(m* k_t)
     ftx = -kt * ux - et * vtx  # (81), no slip
     fty = -kt * uy - et * vty
     ftz = -kt * uz - et * vtz
@@ -114,15 +118,17 @@ class SpringDashpot(Interaction):
     contact_repulsion = True
     attractive = False
     history_size = 3
+    # parameters the contract tests use (tests/test_interactions_models.py)
+    example = dict(normal_stiffness=1.0, restitution=0.9, friction=0.3)
 
     @staticmethod
     def pack(params: "SpringDashpot.Params") -> np.ndarray:
         kt = params.normal_stiffness if params.tangential_stiffness is None else params.tangential_stiffness
         c = damping_factor(params.restitution)
-        # k_n, k_t, c, mu, c sqrt(k_n), c sqrt(k_t): eta = c sqrt(m* k) (79) as c sqrt(k) sqrt(m*)
-        return np.array([params.normal_stiffness, kt, c, params.friction,
-                         c * math.sqrt(params.normal_stiffness), c * math.sqrt(kt)],
-                        dtype=np.float64)
+        p = np.empty(5)
+        p[KN], p[KT], p[MU] = params.normal_stiffness, kt, params.friction
+        p[CSQRT_KN], p[CSQRT_KT] = c * math.sqrt(params.normal_stiffness), c * math.sqrt(kt)
+        return p
 
     @staticmethod
     def max_dt(params, meff, reff, steps_per_contact):

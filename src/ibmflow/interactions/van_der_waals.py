@@ -7,15 +7,13 @@ F = -A R1 R2 / (6 h^2 (R1 + R2)) (Israelachvili; seed eq. (95) for equal spheres
 
 from __future__ import annotations
 
-import math
-from typing import Annotated, Literal
+from typing import Literal
 
 import numpy as np
 from numba import njit
-from pydantic import Field, model_validator
 
-from ibmflow.config.base import Energy, Length, Model
-from ibmflow.interactions.base import Interaction, allowed_stiffness, bound_text, stiffness_dt
+from ibmflow.interactions.base import allowed_stiffness, bound_text, stiffness_dt
+from ibmflow.interactions.colloidal import Colloidal, ColloidalParams
 
 
 @njit(cache=True)
@@ -27,45 +25,33 @@ def van_der_waals_force(hamaker, cutoff, outer, reff, h):
     return -hamaker * reff / (6.0 * he * he)
 
 
+# the packed parameters by name (``pack``)
+HAMAKER, CUTOFF, OUTER = range(3)
+
+
 @njit(cache=True)
 def van_der_waals_pair(p, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, c):
-    f = van_der_waals_force(p[0], p[1], p[2], reff, h)
+    f = van_der_waals_force(p[HAMAKER], p[CUTOFF], p[OUTER], reff, h)
     return f * nx, f * ny, f * nz
 
 
-def check_ranges(params, inner_name: str, outer_name: str):
-    inner, outer = getattr(params, inner_name), getattr(params, outer_name)
-    if outer is not None and inner >= outer:
-        raise ValueError(f"{inner_name} ({inner:g} m) must be smaller than {outer_name} ({outer:g} m)")
-    return params
+class VanDerWaals(Colloidal):
+    """Sphere-sphere and sphere-wall van der Waals force with a cutoff, seed eq. (95) (equal
+    spheres; unequal ones and a wall as in the seed's fig. 1-18)."""
 
-
-class VanDerWaals(Interaction):
-    """Sphere-sphere and sphere-wall van der Waals force with a cutoff, seed eq. (95)."""
-
-    class Params(Model):
+    class Params(ColloidalParams):
         kind: Literal["van_der_waals"] = "van_der_waals"
-        hamaker: Annotated[Energy, Field(gt=0, description="Hamaker constant A")]
-        cutoff: Annotated[Length, Field(gt=0, description="h0: gaps below it count as h0")]
-        outer_range: Annotated[Length, Field(gt=0)] | None = Field(
-            None, description="gap beyond which the force is zero; default: the largest radius")
-
-        @model_validator(mode="after")
-        def _ranges(self):
-            return check_ranges(self, "cutoff", "outer_range")
 
     pair = van_der_waals_pair
-    contact_repulsion = False
-    attractive = True
+
+    # parameters the contract tests use (tests/test_interactions_models.py)
+    example = dict(hamaker=1e-22, cutoff=4e-10, outer_range=50e-9)
 
     @staticmethod
     def pack(params) -> np.ndarray:
-        outer = math.inf if params.outer_range is None else params.outer_range
-        return np.array([params.hamaker, params.cutoff, outer], dtype=np.float64)
-
-    @staticmethod
-    def reach(params, rmax):
-        return rmax if params.outer_range is None else params.outer_range
+        p = np.empty(3)
+        p[HAMAKER], p[CUTOFF], p[OUTER] = params.hamaker, params.cutoff, Colloidal.outer(params)
+        return p
 
     @staticmethod
     def max_dt(params, meff, reff, steps_per_contact):

@@ -1,7 +1,7 @@
 """Checkpoints: the full state of a run in one HDF5 file, written atomically.
 
 A checkpoint holds ``Simulation.state_dict()`` (fields on their native faces, time-stepper state,
-particles, contact history, RNG state, step and time) as datasets whose names are the dict keys
+particles, contact history, coupling and stage, step and time) as datasets whose names are the dict keys
 (``fluid/u`` becomes group ``fluid``, dataset ``u``), plus attributes: the normalised scene
 (JSON), the ibmflow version, the run id and the thread count. Values are stored exactly (float64
 arrays, 0-d scalars), so a restart continues bitwise. The file is written to a temporary name and

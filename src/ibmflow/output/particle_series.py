@@ -7,7 +7,7 @@
 - one dataset per quantity, (n, m, 3) float64, with its ``units`` attribute: ``position`` (m),
   ``velocity`` (m/s), ``angular_velocity`` (rad/s), ``hydro_force`` (N), ``hydro_torque`` (N m),
   ``contact_force`` (N) and ``contact_torque`` (N m). The hydrodynamic force and torque are those
-  of the step that ends at ``time`` (seed eq. 73); the contact force and torque are the
+  of the step that ends at ``time`` (seed eqs. 70–71); the contact force and torque are the
   interaction models' total at the last DEM sub-step.
 
 The file is open in HDF5's single-writer/multiple-reader mode while the run goes on, so
@@ -264,10 +264,10 @@ def check_scene(scene) -> list[tuple[str, str]]:
                f"{'fluid' if q.startswith('hydro') else 'interactions'}); available: "
                + ", ".join(have)) for i, q in enumerate(ps.quantities or []) if q not in have]
     if isinstance(ps.select, list):
-        from ibmflow.config.particles import build_particles
+        from ibmflow.config.placement import scene_particles
 
         try:
-            n = len(build_particles(particles, scene.domain.lengths, scene.domain.periodic).radius)
+            n = len(scene_particles(scene).radius)
         except ValueError:
             return errors  # the particles section reports its own error
         for i, k in enumerate(ps.select):

@@ -14,17 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ibmflow.periodic import near
+
 __all__ = ["candidate_pairs", "neighbour_rows", "sorted_neighbours", "rows_of"]
-
-
-@njit(cache=True, inline="always")
-def _near(d, length):
-    """Minimum image of a difference of two coordinates in [0, length)."""
-    if d > 0.5 * length:
-        return d - length
-    if d < -0.5 * length:
-        return d + length
-    return d
 
 
 @njit(cache=True)
@@ -174,12 +166,9 @@ def _search(pos, radius, lengths, periodic, cutoff, renumber):
                                     dx = xi - xs[t, 0]
                                     dy = yi - xs[t, 1]
                                     dz = zi - xs[t, 2]
-                                    if px:
-                                        dx = _near(dx, lx)
-                                    if py:
-                                        dy = _near(dy, ly)
-                                    if pz:
-                                        dz = _near(dz, lz)
+                                    dx = near(dx, lx, px)
+                                    dy = near(dy, ly, py)
+                                    dz = near(dz, lz, pz)
                                     rc = ri + rs[t] + cutoff
                                     if dx * dx + dy * dy + dz * dz < rc * rc:
                                         if m == cap:

@@ -88,6 +88,9 @@ class ParticleState:
     def from_state_dict(cls, d) -> "ParticleState":
         return cls(**{k: np.array(d[k]) for k in cls.ARRAYS}, flow_axis=int(d["flow_axis"]))
 
+    def copy(self) -> "ParticleState":
+        return ParticleState.from_state_dict(self.state_dict())
+
     def concatenate(self, other: "ParticleState") -> "ParticleState":
         return ParticleState(**{k: np.concatenate([getattr(self, k), getattr(other, k)])
                                 for k in self.ARRAYS}, flow_axis=self.flow_axis)

@@ -10,7 +10,6 @@ unstable, failed) is not run again; interrupted, cancelled, killed and timed-out
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import itertools
 import json
@@ -19,154 +18,18 @@ import queue
 import shlex
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from ibmflow.compare import _MISSING, _cell, lookup
-from ibmflow.config.loader import ConfigError, load_scene
+from ibmflow.compare import _MISSING, _cell
+from ibmflow.config.loader import ConfigError
 from ibmflow.output.atomic import atomic_path, write_json
 from ibmflow.runner import run_time, stop_on_signals
-from ibmflow.study.config import FIXED_COLUMNS, Study, is_scene_key, load_study
-from ibmflow.study.expr import ExprError
+from ibmflow.study.config import FIXED_COLUMNS, Study, load_study
+from ibmflow.study.plan import (FINAL, RESULT, Planner, Point, SearchResult, StudyError,
+                                StudyResult, describe_point, PointEnded, RootFound, StopStudy)
 
 __all__ = ["StudyError", "run_study", "Point", "StudyResult"]
-
-FINAL = ("ok", "invalid", "unstable", "failed")  # kept on resume (--retry-failed: only ok)
-RESULT = "result.json"
-
-
-class StudyError(ValueError):
-    pass
-
-
-def scene_value(value: Any) -> str:
-    """A value as YAML for ``--set`` (floats keep every digit and read back as floats)."""
-    text = yaml.safe_dump(value, default_flow_style=True, width=10**9, allow_unicode=True)
-    if text.endswith("\n...\n"):
-        text = text[:-5]
-    return text.strip()
-
-
-def _describe(params: dict) -> str:
-    return ", ".join(f"{k}={_cell(v)}" for k, v in params.items()) or "(base scene)"
-
-
-@dataclass
-class Point:
-    params: dict[str, Any]
-    derived: dict[str, float]
-    sets: list[str]
-    hash: str
-    folder: Path
-    order: tuple
-    origins: list[str] = field(default_factory=list)
-    status: str = "pending"
-    message: str = ""
-    summary: dict = field(default_factory=dict)
-    threads: int | None = None
-    cached: bool = False
-    requested: bool = False
-    done: threading.Event = field(default_factory=threading.Event)
-
-    def metric(self, path: str):
-        if not self.summary:
-            return _MISSING
-        if path == "run_time_s":
-            return run_time(self.summary)
-        return lookup(self.summary, path)[0]
-
-
-@dataclass
-class SearchResult:
-    combo: dict[str, Any]
-    order: int
-    status: str = "pending"
-    root: float | None = None
-    metric: float | None = None
-    runs: int = 0
-    message: str = ""
-
-
-@dataclass
-class StudyResult:
-    points: list[Point]
-    searches: list[SearchResult]
-    ran: int
-    interrupted: bool
-    figures: list[Path]
-
-
-class _Stop(Exception):
-    pass
-
-
-class _Found(Exception):
-    def __init__(self, x: float):
-        self.x = x
-
-
-class _Ended(Exception):
-    def __init__(self, status: str, message: str):
-        self.status, self.message = status, message
-
-
-class Planner:
-    """Turns parameter values into points: overrides, derived values, the scene and its hash."""
-
-    def __init__(self, path: Path, study: Study, exprs, constants):
-        from ibmflow import __version__
-
-        self.version = __version__
-        self.study, self.exprs, self.constants = study, exprs, constants
-        self.base = (path.parent / study.scene).resolve()
-        self.sets = [f"{k}={scene_value(v)}" for k, v in study.set.items()]
-        load_scene(self.base, self.sets)  # the base scene with set: (ConfigError names the field)
-
-    def resolve(self, params: dict[str, Any]) -> tuple[list[str], dict[str, float], str]:
-        sets = self.sets + [f"{k}={scene_value(v)}" for k, v in params.items() if is_scene_key(k)]
-        derived: dict[str, float] = {}
-        inter: list = []
-
-        def look(name: str) -> float:
-            if name in derived:
-                return derived[name]
-            if name in self.constants:
-                return self.constants[name]
-            if name in params and not is_scene_key(name):
-                return float(params[name])
-            if not inter:  # scene keys: the scene with set: and the varied values, in SI
-                try:
-                    inter.append(load_scene(self.base, sets).model_dump(mode="json"))
-                except ConfigError as exc:
-                    raise ConfigError(exc.errors, f"{exc.source} at {_describe(params)} (before "
-                                                  f"derive)") from None
-            v, why = lookup(inter[0], name)
-            if v is _MISSING:
-                raise ExprError(f"{name}: not in the scene ({why})")
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ExprError(f"{name} is {_cell(v)!r}, not a number")
-            return float(v)
-
-        for key, e in self.exprs.items():
-            try:
-                value = e.evaluate(look)
-            except ExprError as exc:
-                raise ConfigError([(f"derive.{key}", f"{exc} (at {_describe(params)})")],
-                                  "study") from None
-            derived[key] = value
-            if is_scene_key(key):
-                sets.append(f"{key}={scene_value(value)}")
-        try:
-            scene = load_scene(self.base, sets)
-        except ConfigError as exc:
-            raise ConfigError(exc.errors, f"{exc.source} at {_describe(params)}") from None
-        text = json.dumps({"scene": scene.model_dump(mode="json"), "ibmflow": self.version},
-                          sort_keys=True, separators=(",", ":"))
-        return sets, derived, hashlib.sha256(text.encode()).hexdigest()[:16]
-
 
 class Engine:
     def __init__(self, path: Path, out: Path, study: Study, planner: Planner, executor,
@@ -192,7 +55,7 @@ class Engine:
                 p = Point(params, derived, sets, h, self.out / "runs" / h, order)
                 self.points[h] = p
             elif p.params != params and origin == "grid":
-                raise StudyError(f"{_describe(p.params)} and {_describe(params)} give the same "
+                raise StudyError(f"{describe_point(p.params)} and {describe_point(params)} give the same "
                                  f"scene; does every varied parameter reach it (a symbol that no "
                                  f"derive uses)?")
             else:
@@ -255,7 +118,7 @@ class Engine:
 
     def say(self, p: Point) -> None:
         n = len(self.points)
-        head = f"  [{self.finished}/{n}] {_describe(p.params)}: "
+        head = f"  [{self.finished}/{n}] {describe_point(p.params)}: "
         if p.status == "ok":
             parts = []
             for name, path in self.study.metrics.items():
@@ -277,7 +140,7 @@ class Engine:
             try:
                 p = self.make(params, (1, res.order, len(values)), "search")
             except ConfigError as exc:
-                raise _Ended("failed", f"{s.along}={x:.6g}: " + "; ".join(
+                raise PointEnded("failed", f"{s.along}={x:.6g}: " + "; ".join(
                     f"{loc}: {msg}" for loc, msg in exc.errors)) from None
             self.request(p)
             return p
@@ -286,20 +149,20 @@ class Engine:
             if x in values:
                 return values[x]
             if len(values) >= s.max_runs:
-                raise _Ended("not converged", f"no root within {s.max_runs} runs (max_runs)")
+                raise PointEnded("not converged", f"no root within {s.max_runs} runs (max_runs)")
             p = p or point(x)
             p.done.wait()
             if self.stop.is_set() and p.status != "ok":
-                raise _Stop
+                raise StopStudy
             if p.status != "ok":
-                raise _Ended("failed", f"the run at {s.along}={x:.6g} {p.status}: {p.message}")
+                raise PointEnded("failed", f"the run at {s.along}={x:.6g} {p.status}: {p.message}")
             v = p.metric(self.study.metrics[s.metric])
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise _Ended("failed", f"{s.metric} at {s.along}={x:.6g} is not a number "
+                raise PointEnded("failed", f"{s.metric} at {s.along}={x:.6g} is not a number "
                                        f"({_cell(v) or 'missing'})")
             values[x] = float(v) - s.target
             if abs(values[x]) <= s.metric_tolerance:
-                raise _Found(x)
+                raise RootFound(x)
             return values[x]
 
         a, b = s.bracket
@@ -307,20 +170,20 @@ class Engine:
             pa, pb = point(a), point(b)  # both ends at once
             fa, fb = value(a, pa), value(b, pb)
             if fa * fb > 0:
-                raise _Ended("no bracket", f"{s.metric} - {s.target:g} is {fa:.4g} at {s.along}="
+                raise PointEnded("no bracket", f"{s.metric} - {s.target:g} is {fa:.4g} at {s.along}="
                                            f"{a:g} and {fb:.4g} at {b:g}: no sign change")
             from scipy.optimize import brentq
 
             root, info = brentq(value, a, b, xtol=s.xtol, maxiter=s.max_runs, full_output=True,
                                 disp=False)
             if not info.converged:
-                raise _Ended("not converged", f"Brent's method: {info.flag}")
+                raise PointEnded("not converged", f"Brent's method: {info.flag}")
             res.status, res.root = "ok", float(root)
-        except _Found as f:
+        except RootFound as f:
             res.status, res.root = "ok", f.x
-        except _Ended as e:
+        except PointEnded as e:
             res.status, res.message = e.status, e.message
-        except _Stop:
+        except StopStudy:
             res.status, res.message = "cancelled", "the study was interrupted"
         except Exception as exc:  # noqa: BLE001 - a search's failure is its row, not the study's
             res.status, res.message = "failed", f"{type(exc).__name__}: {exc}"
@@ -459,7 +322,7 @@ class Engine:
 
     def say_search(self, r: SearchResult) -> None:
         s = self.study.search
-        head = f"  search {_describe(r.combo)}: "
+        head = f"  search {describe_point(r.combo)}: "
         if r.status == "ok":
             m = f", {s.metric} {r.metric:.3g}" if r.metric is not None else ""
             self.echo(head + f"{s.along} = {r.root:.6g}{m} ({r.runs} runs)")

@@ -68,6 +68,8 @@ class HertzMindlin(Interaction):
 
     pair = hertz_mindlin_pair
     history_size = 3
+    # parameters the contract tests use (ibmflow tests/test_interactions_models.py)
+    example = dict(youngs_modulus=1e6, poisson_ratio=0.3, restitution=0.9, friction=0.3)
     contact_repulsion = True
     attractive = False
 
