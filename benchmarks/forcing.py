@@ -74,7 +74,7 @@ def build(d: dict, threads: int):
         cp = sim.forcing
         timer.wrap(cp, "begin_step", "geometry")
         timer.wrap(cp.scheme, "apply", "forcing")
-        timer.wrap(cp, "end_step", "impulse+motion")
+        timer.wrap(cp, "impulses", "impulse+motion")
         timer.wrap(cp, "move", "impulse+motion")
     for _ in range(2):
         sim.step()

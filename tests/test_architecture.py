@@ -1,5 +1,5 @@
-"""The shape of the source tree (issue: renovation): no import cycle among ibmflow's modules, no
-source file over 400 lines."""
+"""The shape of the source tree: no import cycle among ibmflow's modules, no source file over 400
+lines, the DEM sweeps compiled without reference counting."""
 
 import ast
 from pathlib import Path
@@ -115,7 +115,6 @@ def test_the_registry_imports_no_built_in():
     assert edges <= {"ibmflow"}, edges
 
 
-@pytest.mark.xfail(strict=True, reason="the renovation splits the long files in slices")
 def test_no_source_file_over_the_limit():
     long = {str(p.relative_to(SRC)): n for p in PACKAGE.rglob("*.py")
             if (n := len(p.read_text().splitlines())) > MAX_LINES}

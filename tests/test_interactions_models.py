@@ -4,6 +4,9 @@ Each model supplies its own ``example`` parameters, so a new model or plugin get
 no edit here (test_a_temporary_plugin_gets_the_contract_tests)."""
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -158,9 +161,6 @@ def test_a_temporary_plugin_gets_the_contract_tests(tmp_path, reach, passes):
     # an interaction plugin installed for this test only (an entry point in a fake
     # distribution): this file's tests run on it with no edit; with a reach shorter than its
     # range (a force beyond the reach) its contract test fails
-    import subprocess
-    import sys
-
     pkg = tmp_path / "soft_plugin_test.py"
     pkg.write_text(PLUGIN.replace("REACH", repr(reach)))
     dist = tmp_path / "soft_plugin_test-0.1.dist-info"
@@ -168,7 +168,8 @@ def test_a_temporary_plugin_gets_the_contract_tests(tmp_path, reach, passes):
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: soft-plugin-test\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text(
         "[ibmflow.interactions]\nsoft_test = soft_plugin_test:Soft\n")
-    env = dict(__import__("os").environ, PYTHONPATH=str(tmp_path))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(tmp_path)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     env.pop("IBMFLOW_DISABLE_PLUGIN_AUTOLOAD", None)
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            "-k", "soft_test and not temporary", __file__, "-rA"],

@@ -179,9 +179,11 @@ def _pair_forces(pos, vel, omg, radius, invm, P, lengths, periodic, pairs, rows,
 
 
 @njit(cache=True)
-def evaluate(pos, vel, omg, radius, invm, P, lengths, periodic, walls, wall_vel, pairs, rows,
-             hist, wall_hist, cut, dt, fc, tc):
-    """Contact forces and torques of every wall and every listed pair into fc, tc."""
+def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
+    """Contact forces and torques of every wall and every listed pair into num.fc, num.tc
+    (records: ``ibmflow.dem.records``)."""
+    pos, vel, omg, radius, invm, fc, tc = num.x, num.v, num.w, num.radius, num.invm, num.fc, num.tc
+    lengths, periodic, walls, wall_vel = box
     fc[:] = 0.0
     tc[:] = 0.0
     if not HAS_MODELS:
@@ -313,12 +315,14 @@ def _permute(a, order):
 
 
 @njit(cache=True)
-def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, perm, aext,
-            bext, relax, wall_hist, ref_pos, pairs, hist, lengths, periodic, reach):
+def rebuild(renumber, num, loads, box, wall_hist, ref_pos, pairs, hist, reach):
     """New Verlet list; with ``renumber``, the spheres renumbered in cell order first (so that
     neighbours are near in memory): every per-sphere array is permuted alike, perm (number ->
     particle) with them, and the contact history follows its pairs. Returns the pairs, rows
     and history."""
+    perm, x, v, w, radius, invm, invi, constraint, fc, tc, vp, wp = num
+    flow_axis, aext, bext, relax = loads
+    lengths, periodic = box.lengths, box.periodic
     n = x.shape[0]
     if not renumber:
         new, rows = neighbour_rows(x, radius, lengths, periodic, reach)
@@ -336,12 +340,9 @@ def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, p
         _permute(a, order)
     _permute(constraint, order)
     _permute(perm, order)
-    if aext.shape[0] == n:
-        _permute(aext, order)
-    if bext.shape[0] == n:
-        _permute(bext, order)
-    if relax.shape[0] == n:
-        _permute(relax, order)
+    for a in (aext, bext, relax):  # rows per sphere (one row: the same for all)
+        if a.shape[0] == n:
+            _permute(a, order)
     if wall_hist.size > 0:
         _permute(wall_hist.reshape((n, wall_hist.size // n)), order)
     ref_pos[:] = x
@@ -349,18 +350,21 @@ def rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm, invi, constraint, p
 
 
 @njit(cache=True)
-def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, invm, invi,
-            constraint, flow_axis, aext, bext, relax, P, lengths, periodic, walls, wall_vel, pairs,
-            rows, hist, wall_hist, ref_pos, skin, cut, fc, tc, vp, wp, counters, track):
+def advance(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, skin, cut):
     """nsub velocity-Verlet sub-steps of dt; returns the (possibly rebuilt) pairs, rows, history.
 
-    The sub-steps run on copies numbered in cell order (x, v, w, fc, tc and the per-sphere
-    constants; particle perm[k] is number k), gathered from pos_u, vel_u, omg_u at the start
-    and scattered back with the contact forces fc_u, tc_u at the end. counters[0] counts the
+    The sub-steps run on copies numbered in cell order (``num``: x, v, w, fc, tc and the
+    per-sphere constants; particle perm[k] is number k), gathered from the ``spheres`` at the
+    start and scattered back with the contact forces at the end. counters[0] counts the
     neighbour-list rebuilds, counters[1] those since the last renumbering. track[0] bounds the
     largest displacement since the last rebuild (sum of dt max|v| over the steps); only when it
     passes skin/2 is the displacement measured against ref_pos, and the list rebuilt if that
     passes too (the same steps as measuring every step)."""
+    pos_u, vel_u, omg_u, fc_u, tc_u = spheres
+    perm, x, v, w, radius, invm, invi, constraint, fc, tc, vp, wp = num
+    lengths, periodic, walls, wall_vel = box
+    flow_axis, aext, bext, relax = loads
+    wall_hist, ref_pos, counters, track = tracking
     n = x.shape[0]
     for k in range(n):
         x[k] = pos_u[perm[k]]
@@ -380,11 +384,8 @@ def advance(nsub, dt, pos_u, vel_u, omg_u, fc_u, tc_u, perm, x, v, w, radius, in
                     renumber = counters[1] >= RENUMBER_EVERY
                     if renumber:
                         counters[1] = 0
-                    pairs, rows, hist = rebuild(renumber, x, v, w, fc, tc, vp, wp, radius, invm,
-                                                invi, constraint, perm, aext, bext, relax,
-                                                wall_hist,
-                                                ref_pos, pairs, hist, lengths, periodic,
-                                                cut + skin)
+                    pairs, rows, hist = rebuild(renumber, num, loads, box, wall_hist, ref_pos,
+                                                pairs, hist, cut + skin)
                     track[0] = 0.0
             _pair_forces(x, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
                          dt, fc, tc)

@@ -19,6 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ibmflow.dem.codegen import dem_module
+from ibmflow.dem.records import Box, Loads, Numbered, Spheres, Tracking
 from ibmflow.dem.limits import (SubstepLimitError, model_steps, pair_scales, substep_errors,
                                 substeps_needed)
 from ibmflow.particles.motion import hold
@@ -227,12 +228,10 @@ class DemSolver:
         t0 = _time.perf_counter()
         with self._plugins("the DEM loop (numba compile, with its pair function inlined)"):
             self._pairs, self.rows, self.hist = self._mod.advance(
-                nsub, dt, s.position, s.velocity, s.angular_velocity, self._fc,
-                self._tc, self.perm, self._x, self._v, self._w, self._ri, self._invmi,
-                self._invii, self._coni, s.flow_axis, aext, bext, relax, self._P, self.lengths,
-                self.periodic, self.walls, self.wall_velocity, self._pairs, self.rows, self.hist,
-                self.wall_hist, self.ref_pos, self.skin, self.cut, self._fci, self._tci, self._vp,
-                self._wp, self._counters, self._track)
+                nsub, dt, Spheres(s.position, s.velocity, s.angular_velocity, self._fc, self._tc),
+                self._numbered(), self._box(), Loads(s.flow_axis, aext, bext, relax),
+                Tracking(self.wall_hist, self.ref_pos, self._counters, self._track), self._P,
+                self._pairs, self.rows, self.hist, self.skin, self.cut)
         if self._advanced:  # the first call may compile or load the loop
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
@@ -266,18 +265,22 @@ class DemSolver:
         self._w[...] = s.angular_velocity[self.perm]
         z = np.zeros((1, 3))
         self._pairs, self.rows, self.hist = self._mod.rebuild(
-            True, self._x, self._v, self._w, self._fci, self._tci, self._vp, self._wp, self._ri,
-            self._invmi, self._invii, self._coni, self.perm, z, z, np.ones((1, 4)),
-            self.wall_hist, self.ref_pos, self._pairs, self.hist, self.lengths, self.periodic, self.cut + self.skin)
+            True, self._numbered(), Loads(s.flow_axis, z, z, np.ones((1, 4))), self._box(),
+            self.wall_hist, self.ref_pos, self._pairs, self.hist, self.cut + self.skin)
+
+    def _numbered(self) -> Numbered:
+        return Numbered(self.perm, self._x, self._v, self._w, self._ri, self._invmi, self._invii,
+                        self._coni, self._fci, self._tci, self._vp, self._wp)
+
+    def _box(self) -> Box:
+        return Box(self.lengths, self.periodic, self.walls, self.wall_velocity)
 
     def _evaluate(self, hist, wall_hist, dt) -> None:
         """Forces of the state as it is (numbered copies current) into fc, tc."""
         with self._plugins("the DEM force evaluation (numba compile, with its pair function "
                            "inlined)"):
-            self._mod.evaluate(self._x, self._v, self._w, self._ri, self._invmi, self._P,
-                               self.lengths, self.periodic, self.walls, self.wall_velocity,
-                               self._pairs, self.rows, hist, wall_hist, self.cut, dt, self._fci,
-                               self._tci)
+            self._mod.evaluate(self._numbered(), self._box(), self._P, self._pairs, self.rows,
+                               hist, wall_hist, self.cut, dt)
         self._fc[self.perm] = self._fci
         self._tc[self.perm] = self._tci
 

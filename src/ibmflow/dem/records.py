@@ -1,0 +1,23 @@
+"""The DEM loop's arguments as named records (numba takes named tuples of arrays, by field).
+
+The kernels that Python calls (``advance``, ``rebuild``, ``evaluate`` in ``loop.py``) take these
+records; the sweeps inside unpack them once. Arrays in a record are changed in place; what a
+rebuild allocates anew (pairs, rows, history) is returned, not stored.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+# in particle order: the state the loop reads at the start and writes back at the end
+Spheres = namedtuple("Spheres", "position velocity angular_velocity force torque")
+# in cell order (renumbered at rebuilds; particle perm[k] is number k): the working copies,
+# the per-sphere constants and the forces, velocities predicted to the end of the sub-step
+Numbered = namedtuple("Numbered", "perm x v w radius invm invi constraint fc tc vp wp")
+# the box: lengths, periodic flags, walls (2 axis + side) and their velocities
+Box = namedtuple("Box", "lengths periodic walls wall_velocity")
+# what the sub-steps hold: lateral-fixed axis, external accelerations, relaxation factors
+Loads = namedtuple("Loads", "flow_axis aext bext relax")
+# the neighbour list's bookkeeping: wall history, reference positions, rebuild counters and
+# the displacement bound since the last rebuild
+Tracking = namedtuple("Tracking", "wall_hist ref_pos counters track")
