@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from machine import bandwidth_line, floor_ns
+
 from ibmflow.dem import DemSolver
 from ibmflow.interactions.spring_dashpot import SpringDashpot
 from ibmflow.interactions.van_der_waals import VanDerWaals
@@ -187,6 +189,12 @@ def main() -> None:
     steps = 60 if args.quick else 200
     print(f"ibmflow DEM benchmark: dt = t_c / 37, {steps} steps per timing from a saved state, "
           f"{rounds} rounds round-robin, thread CPU time, 1 thread (the DEM loop is serial)")
+    line, bw = bandwidth_line([1])
+    # bandwidth floor per particle and sub-step: the sweep reads position, velocity, angular
+    # velocity, force, torque and 4 constants (19 doubles) and writes position, velocities,
+    # predicted velocities and forces (21): 320 bytes
+    floor_us = floor_ns(320, bw[1]) / 1e3
+    print(f"{line}; floor {floor_us:.4f} us per particle and step")
     print(HEADER)
     cases = []
     for setup, label in ((settled_bed, "settled bed"), (dilute_gas, "dilute gas")):
@@ -205,7 +213,7 @@ def main() -> None:
     for key, ref in LAMMPS.items():
         us = fig[key].us
         print(f"{key[0]}, {key[1]}: {us:.3f} us/particle/step against LAMMPS {ref:.3f} "
-              f"(ratio {us / ref:.2f})")
+              f"(ratio {us / ref:.2f}), {us / floor_us:.1f} x the bandwidth floor")
 
     # plugin path: the built-in contact compiled from a module outside ibmflow, and Hertz-Mindlin
     tmp = Path(tempfile.mkdtemp())

@@ -5,6 +5,12 @@ CaNS's figures in shared/REFERENCES.md. Prints ns per cell per step (median over
 1 and 2 threads, explicit and Crank–Nicolson diffusion, and the memory in doubles per cell:
 arrays the solver keeps, plus the peak of temporaries during a step (tracemalloc sees numpy's).
 
+Each figure is also given as a multiple of its bandwidth floor (``benchmarks/machine.py``): the
+fields a step must stream at least, per RK stage the predictor reading 6 and writing 6 fields, the
+divergence reading 3 and writing 1, the Poisson solve reading and writing 1 each, the projection
+reading 4 and writing 3 (25 doubles), plus with Crank–Nicolson the Helmholtz solves reading and
+writing 3 each (31): 600 or 744 bytes per cell and step.
+
     python benchmarks/fluid_step.py [--steps 7] [--grids 128x64x64,128x128x128] [--threads 1,2]
 """
 
@@ -18,8 +24,13 @@ import tracemalloc
 import numba
 import numpy as np
 
+from machine import bandwidth_line, floor_ns
+
 from ibmflow.fluid.timestepper import Drive, FluidSolver, viscous_dt_limit
 from ibmflow.grid import Grid
+
+# doubles per cell and step a step must stream at least (the module's docstring)
+FLOOR_DOUBLES = {"explicit": 3 * 25, "crank_nicolson": 3 * 31, "backward_euler": 3 * 31}
 
 
 def persistent_bytes(solver: FluidSolver) -> int:
@@ -70,14 +81,18 @@ def main() -> None:
     grids = [tuple(int(c) for c in g.split("x")) for g in args.grids.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
     print(f"numba {numba.__version__}, threads available {numba.config.NUMBA_NUM_THREADS}")
+    line, bw = bandwidth_line(threads)
+    print(line)
     print(f"{'grid (x flow)':>14} {'viscous':>15} {'threads':>7} {'ns/cell/step':>13} "
-          f"{'min':>7} {'doubles/cell':>13} {'(kept)':>7}")
+          f"{'min':>7} {'x floor':>8} {'doubles/cell':>13} {'(kept)':>7}")
     for cells in grids:
         for viscous in args.viscous.split(","):
             for th in threads:
                 r = measure(cells, th, viscous, args.steps)
+                floor = floor_ns(8 * FLOOR_DOUBLES[viscous], bw[th])
                 print(f"{'x'.join(map(str, cells)):>14} {viscous:>15} {th:>7} {r['ns']:13.1f} "
-                      f"{r['min_ns']:7.1f} {r['doubles']:13.1f} {r['persistent']:7.1f}", flush=True)
+                      f"{r['min_ns']:7.1f} {r['ns'] / floor:8.1f} {r['doubles']:13.1f} "
+                      f"{r['persistent']:7.1f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,8 @@ import time
 
 import numpy as np
 
+from machine import bandwidth_line, floor_ns
+
 from ibmflow.config.loader import validate_scene
 from ibmflow.simulation import Simulation
 
@@ -141,6 +143,9 @@ def main() -> None:
     ap.add_argument("--skip-small", action="store_true")
     ap.add_argument("--skip-large", action="store_true")
     a = ap.parse_args()
+    line, bw = bandwidth_line([a.threads])
+    # the bare step's bandwidth floor: 600 bytes per cell (benchmarks/fluid_step.py)
+    print(f"{line}; the bare step's floor {floor_ns(600, bw[a.threads]):.1f} ns per cell")
     if not a.skip_small:
         for cpd in (10, 16):
             per_particle(cpd, a.steps, a.threads)

@@ -132,50 +132,59 @@ def _pair(P, h, nx, ny, nz, vx, vy, vz, reff, meff, dt, hist, k, off):
     return f * nx, f * ny, f * nz
 
 
-class Soft(Interaction):
-    class Params(Model):
-        kind: Literal["soft_test"] = "soft_test"
-        stiffness: float = 1e-3
-        range: float = 1e-6
+def soft(name, reach):
+    class Soft(Interaction):
+        class Params(Model):
+            kind: Literal[name] = name
+            stiffness: float = 1e-3
+            range: float = 1e-6
 
-    example = dict(stiffness=1e-3, range=1e-6)
-    history_size = 0
-    pair = staticmethod(_pair)
+        example = dict(stiffness=1e-3, range=1e-6)
+        history_size = 0
+        pair = staticmethod(_pair)
 
-    @staticmethod
-    def pack(params):
-        return np.array([params.stiffness, params.range])
+        @staticmethod
+        def pack(params):
+            return np.array([params.stiffness, params.range])
 
-    @staticmethod
-    def reach(params, rmax):
-        return REACH * params.range
+        @staticmethod
+        def reach(params, rmax):
+            return reach * params.range
 
-    @staticmethod
-    def max_dt(params, meff, reff, steps_per_contact):
-        return 1e-3
+        @staticmethod
+        def max_dt(params, meff, reff, steps_per_contact):
+            return 1e-3
+
+    return Soft
+
+
+Good = soft("soft_good", 1.0)
+Short = soft("soft_short", 0.5)  # its reach is half its range: a force beyond the reach
 """
 
 
-@pytest.mark.parametrize("reach, passes", [(1.0, True), (0.5, False)])
-def test_a_temporary_plugin_gets_the_contract_tests(tmp_path, reach, passes):
-    # an interaction plugin installed for this test only (an entry point in a fake
-    # distribution): this file's tests run on it with no edit; with a reach shorter than its
-    # range (a force beyond the reach) its contract test fails
-    pkg = tmp_path / "soft_plugin_test.py"
-    pkg.write_text(PLUGIN.replace("REACH", repr(reach)))
+def test_a_temporary_plugin_gets_the_contract_tests(tmp_path):
+    # two interaction plugins installed for this test only (entry points of a fake
+    # distribution): this file's tests run on them with no edit to it; the one with a reach
+    # shorter than its range fails its contract test, the other passes all of them
+    (tmp_path / "soft_plugin_test.py").write_text(PLUGIN)
     dist = tmp_path / "soft_plugin_test-0.1.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: soft-plugin-test\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(
-        "[ibmflow.interactions]\nsoft_test = soft_plugin_test:Soft\n")
+    (dist / "entry_points.txt").write_text("[ibmflow.interactions]\n"
+                                           "soft_good = soft_plugin_test:Good\n"
+                                           "soft_short = soft_plugin_test:Short\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(tmp_path)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     env.pop("IBMFLOW_DISABLE_PLUGIN_AUTOLOAD", None)
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           "-k", "soft_test and not temporary", __file__, "-rA"],
+                           "-k", "soft_ and not temporary", __file__, "-rA"],
                           capture_output=True, text=True, env=env, timeout=600,
                           cwd=str(tmp_path))
     out = done.stdout + done.stderr
-    ran = [line for line in out.splitlines() if "[soft_test]" in line]
-    assert any("test_contract[soft_test]" in line for line in ran), out[-3000:]
-    assert (done.returncode == 0) == passes, out[-3000:]
+    lines = out.splitlines()
+    good = [x for x in lines if "[soft_good]" in x]
+    assert good and all(x.startswith("PASSED") for x in good), out[-3000:]
+    assert any("test_contract[soft_good]" in x for x in good), out[-3000:]
+    assert any(x.startswith("FAILED") and "test_contract[soft_short]" in x for x in lines), \
+        out[-3000:]
