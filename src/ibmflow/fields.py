@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ibmflow.box import image
 from ibmflow.output.particles import particle_state
-from ibmflow.periodic import image
 
 FIELDS = ("u", "v", "w", "pressure", "solid_fraction")
 UNITS = {"x": "m", "y": "m", "z": "m", "time": "s", "u": "m/s", "v": "m/s", "w": "m/s",

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ibmflow.box import wall_depth
 from ibmflow.config.output import Guard
 from ibmflow.fluid import operators as ops
 from ibmflow.fluid.timestepper import RK3_IMAG_BOUND
@@ -173,7 +174,7 @@ def check_walls(sim) -> tuple[str, str] | None:
         if g.periodic[a] or not len(st):
             continue
         x, r = st.position[:, a], st.radius
-        depth = np.maximum(r - x, x - (g.lengths[a] - r))  # overlap with the nearer wall
+        depth = wall_depth(x, r, g.lengths[a])  # overlap with the nearer wall
         i = int(np.argmax(depth / r))
         if depth[i] > 0.5 * r[i]:
             side = "low" if x[i] < 0.5 * g.lengths[a] else "high"
@@ -192,7 +193,7 @@ def check_pairs(sim) -> tuple[str, str] | None:
     if len(st) < 2:
         return None
     from ibmflow.particles.neighbours import candidate_pairs
-    from ibmflow.periodic import minimum_image
+    from ibmflow.box import minimum_image
 
     pairs = candidate_pairs(st.position, st.radius, np.asarray(g.lengths, dtype=np.float64),
                             np.asarray(g.periodic, dtype=np.bool_), 0.0)

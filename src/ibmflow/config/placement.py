@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ibmflow.config.particles import (Region, ListGroup, LatticeGroup, RandomGroup, AggregateGroup, ParticlesConfig, TOUCH_TOLERANCE)
+from ibmflow.box import minimum_image
+from ibmflow.config.particles import (TOUCH_TOLERANCE, AggregateGroup, LatticeGroup, ListGroup,
+                                      ParticlesConfig, RandomGroup, Region)
 from ibmflow.particles.state import CONSTRAINTS, ParticleState
-from ibmflow.periodic import minimum_image
 
 __all__ = ["build_particles", "scene_particles"]
 

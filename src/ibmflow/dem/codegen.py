@@ -65,7 +65,7 @@ def _source(models: list[type]) -> str:
 
 
 # the modules whose kernels the template calls (numba's cache does not see their changes)
-HELPERS = ("particles/motion.py", "particles/neighbours.py", "periodic.py")
+HELPERS = ("particles/motion.py", "particles/neighbours.py", "box.py")
 
 
 def _fingerprint(models: list[type], text: str) -> str:

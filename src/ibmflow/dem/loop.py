@@ -23,10 +23,10 @@ import math
 import numpy as np
 from numba import njit
 
+from ibmflow.box import near, wall_gap
 from ibmflow.dem.history import carry_history, remap_history
 from ibmflow.particles.motion import FIXED, constrained
 from ibmflow.particles.neighbours import neighbour_rows, sorted_neighbours
-from ibmflow.periodic import near
 
 HAS_MODELS = False
 pair_force = None
@@ -80,7 +80,7 @@ def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall
     for w in range(nw):
         wl = walls[w]
         a = wl // 2
-        gap = (pos[i, a] - ri) if wl % 2 == 0 else (lengths[a] - pos[i, a] - ri)
+        gap = wall_gap(pos[i, a], ri, lengths[a], wl)
         k = i * nw + w
         if gap > cut:
             for q in range(wall_hist.shape[1]):
@@ -252,7 +252,7 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
             for w in range(nw):
                 wl = walls[w]
                 a = wl // 2
-                gap = (pos[i, a] - ri) if wl % 2 == 0 else (lengths[a] - pos[i, a] - ri)
+                gap = wall_gap(pos[i, a], ri, lengths[a], wl)
                 k = i * nw + w
                 if gap > cut:
                     for q in range(wall_hist.shape[1]):

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from ibmflow.periodic import minimum_image
+from ibmflow.box import minimum_image
 
 __all__ = ["packing_summary", "slab_volume", "contact_counts"]
 

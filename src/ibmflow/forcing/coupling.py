@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ibmflow.box import minimum_image
 from ibmflow.forcing import geometry as geo
 from ibmflow.particles.motion import mobility, newton_euler
 from ibmflow.particles.state import FIXED, ParticleState
-from ibmflow.periodic import minimum_image
 
 
 class ParticleCoupling:

@@ -13,7 +13,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from ibmflow.periodic import minimum_image
+from ibmflow.box import minimum_image
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 

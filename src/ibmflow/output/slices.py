@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ibmflow.box import image
 from ibmflow.output.particles import particle_state
-from ibmflow.periodic import image
 
 _COMP = {"u": 0, "v": 1, "w": 2}
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ibmflow.box import wrap
 from ibmflow.particles.state import FIXED, FREE, LATERAL_FIXED, PRESCRIBED, ParticleState
-from ibmflow.periodic import wrap
 
 __all__ = ["FREE", "FIXED", "LATERAL_FIXED", "PRESCRIBED", "constrained", "driven",
            "mobility", "hold", "newton_euler"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ibmflow.periodic import near
+from ibmflow.box import near
 
 __all__ = ["candidate_pairs", "neighbour_rows", "sorted_neighbours", "rows_of"]
 

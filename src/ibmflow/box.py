@@ -1,5 +1,6 @@
-"""Periodic boxes: the minimum image of a separation, positions wrapped into the box; ``near``
-for kernels, the others for arrays."""
+"""The box: along a periodic axis the minimum image of a separation and positions wrapped into
+the box, along a wall axis the gap between a sphere and a wall; ``near`` and ``wall_gap`` for
+kernels, the others for arrays."""
 
 from __future__ import annotations
 
@@ -37,3 +38,15 @@ def wrap(position: np.ndarray, lengths, periodic) -> None:
     for a in range(3):
         if periodic[a]:
             position[:, a] %= lengths[a]
+
+
+@njit(cache=True, inline="always")
+def wall_gap(x, r, length, wall):
+    """Surface gap of a sphere at coordinate x (radius r) to wall ``wall`` = 2 axis + side (side
+    0 at 0, side 1 at ``length``); negative when it overlaps the wall, in a kernel."""
+    return (x - r) if wall % 2 == 0 else (length - x - r)
+
+
+def wall_depth(x: np.ndarray, r: np.ndarray, length: float) -> np.ndarray:
+    """How far each sphere reaches into the nearer of the two walls of an axis (> 0: overlap)."""
+    return np.maximum(r - x, x - (length - r))
