@@ -131,6 +131,7 @@ def test_the_dem_sweeps_compile_without_reference_counting():
 
     from ibmflow.dem import DemSolver
     from ibmflow.dem import loop
+    from ibmflow.dem.records import Loads
     from ibmflow.interactions.spring_dashpot import SpringDashpot
     from ibmflow.particles import ParticleState
 
@@ -146,10 +147,9 @@ def test_the_dem_sweeps_compile_without_reference_counting():
     args = {"_pair_forces": (dem._x, dem._v, dem._w, dem._ri, dem._invmi, dem._P, dem.lengths,
                              dem.periodic, dem._pairs, dem.rows, dem.hist, dem.cut, dt, dem._fci,
                              dem._tci),
-            "_sweep": (True, dt, dem._x, dem._v, dem._w, dem._ri, dem._invmi, dem._invii,
-                       dem._coni, 0, z, z, np.array([[1.0, dt / 2, 1.0, dt / 2]]), dem._P,
-                       dem.lengths, dem.periodic, dem.walls, dem.wall_velocity, dem.wall_hist,
-                       dem.cut, dem._fci, dem._tci, dem._vp, dem._wp)}
+            "_sweep": (True, dt, dem._numbered(), dem._box(),
+                       Loads(0, z, z, np.array([[1.0, dt / 2, 1.0, dt / 2]])), dem._P,
+                       dem.wall_hist, dem.cut)}
     for name, values in args.items():
         compiled = getattr(dem._mod, name)
         assert compiled.targetoptions.get("_nrt") is False, name

@@ -197,14 +197,18 @@ def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, aext, bext,
-           relax, P, lengths, periodic, walls, wall_vel, wall_hist, cut, fc, tc, vp, wp):
+def _sweep(close, dt, num, box, loads, P, wall_hist, cut):
     """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces.
 
     aext, bext: external linear and angular accelerations, one row per sphere or one for all.
     relax: the half-step kick of dv/dt = a - gamma v as v <- E v + G a (E = exp(-gamma dt/2),
     G = (1 - E)/gamma; E = 1, G = dt/2 without drag), columns E, G for translation and for
     rotation, one row per sphere or one for all. Returns the largest squared drift speed."""
+    pos, vel, omg, radius, invm, invi, constraint = num.x, num.v, num.w, num.radius, num.invm, \
+        num.invi, num.constraint
+    fc, tc, vp, wp = num.fc, num.tc, num.vp, num.wp
+    lengths, periodic, walls, wall_vel = box
+    flow_axis, aext, bext, relax = loads
     v2max = 0.0
     nw = walls.shape[0]
     one = aext.shape[0] == 1
@@ -278,8 +282,11 @@ def _sweep(close, dt, pos, vel, omg, radius, invm, invi, constraint, flow_axis, 
 
 
 @njit(cache=True)
-def _kick(vel, omg, fc, tc, aext, bext, relax, invm, invi, constraint, flow_axis):
+def _kick(num, loads):
     """The closing half kick (``relax`` as in ``_sweep``)."""
+    vel, omg, fc, tc, invm, invi, constraint = num.v, num.w, num.fc, num.tc, num.invm, num.invi, \
+        num.constraint
+    flow_axis, aext, bext, relax = loads
     one = aext.shape[0] == 1
     onerel = relax.shape[0] == 1
     for i in range(vel.shape[0]):
@@ -362,18 +369,12 @@ def advance(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, 
     passes too (the same steps as measuring every step)."""
     pos_u, vel_u, omg_u, fc_u, tc_u = spheres
     perm, x, v, w, radius, invm, invi, constraint, fc, tc, vp, wp = num
-    lengths, periodic, walls, wall_vel = box
-    flow_axis, aext, bext, relax = loads
+    lengths, periodic = box.lengths, box.periodic
     wall_hist, ref_pos, counters, track = tracking
-    n = x.shape[0]
-    for k in range(n):
-        x[k] = pos_u[perm[k]]
-        v[k] = vel_u[perm[k]]
-        w[k] = omg_u[perm[k]]
+    for k in range(x.shape[0]):
+        x[k], v[k], w[k] = pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]]
     for step in range(nsub):
-        v2max = _sweep(step > 0, dt, x, v, w, radius, invm, invi, constraint, flow_axis,
-                       aext, bext, relax, P, lengths, periodic, walls, wall_vel, wall_hist, cut,
-                       fc, tc, vp, wp)
+        v2max = _sweep(step > 0, dt, num, box, loads, P, wall_hist, cut)
         if HAS_MODELS:
             track[0] += dt * math.sqrt(v2max)
             if 2.0 * track[0] > skin:
@@ -389,11 +390,8 @@ def advance(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, 
                     track[0] = 0.0
             _pair_forces(x, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
                          dt, fc, tc)
-    _kick(v, w, fc, tc, aext, bext, relax, invm, invi, constraint, flow_axis)
-    for k in range(n):
-        pos_u[perm[k]] = x[k]
-        vel_u[perm[k]] = v[k]
-        omg_u[perm[k]] = w[k]
-        fc_u[perm[k]] = fc[k]
-        tc_u[perm[k]] = tc[k]
+    _kick(num, loads)
+    for k in range(x.shape[0]):
+        pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]] = x[k], v[k], w[k]
+        fc_u[perm[k]], tc_u[perm[k]] = fc[k], tc[k]
     return pairs, rows, hist
