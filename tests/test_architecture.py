@@ -144,9 +144,8 @@ def test_the_dem_sweeps_compile_without_reference_counting():
     params = SpringDashpot.Params(**SpringDashpot.example)
     dem = DemSolver(st, [params], [4e-6] * 3, [True] * 3)
     dt, z = 1e-9, np.zeros((1, 3))
-    args = {"_pair_forces": (dem._x, dem._v, dem._w, dem._ri, dem._invmi, dem._P, dem.lengths,
-                             dem.periodic, dem._pairs, dem.rows, dem.hist, dem.cut, dt, dem._fci,
-                             dem._tci),
+    args = {"_pair_forces": (dem._numbered(), dem._v, dem._w, dem._box(), dem._P, dem._pairs,
+                             dem.rows, dem.hist, dem.cut, dt),
             "_sweep": (True, dt, dem._numbered(), dem._box(),
                        Loads(0, z, z, np.array([[1.0, dt / 2, 1.0, dt / 2]])), dem._P,
                        dem.wall_hist, dem.cut)}

@@ -105,12 +105,14 @@ def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def _pair_forces(pos, vel, omg, radius, invm, P, lengths, periodic, pairs, rows, hist, cut, dt,
-                 fc, tc):
-    """Add the force and torque of every listed pair within reach to fc, tc.
+def _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt):
+    """Add the force and torque of every listed pair within reach to num.fc, num.tc, at the
+    velocities ``vel``, ``omg`` (the current ones, or those predicted to the sub-step's end).
 
     The pairs of sphere i are pairs[rows[i]:rows[i + 1]] (a half list, j > i); i's sums are
     kept in registers over its row."""
+    pos, radius, invm, fc, tc = num.x, num.radius, num.invm, num.fc, num.tc
+    lengths, periodic = box.lengths, box.periodic
     lx, ly, lz = lengths[0], lengths[1], lengths[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
     nh = hist.shape[1]
@@ -192,8 +194,7 @@ def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
         if invm[i] != 0.0:
             _wall_forces(i, pos, vel, omg, radius, invm, P, lengths, walls, wall_vel, wall_hist,
                          cut, dt, fc, tc)
-    _pair_forces(pos, vel, omg, radius, invm, P, lengths, periodic, pairs, rows, hist, cut, dt,
-                 fc, tc)
+    _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -388,8 +389,7 @@ def advance(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, 
                     pairs, rows, hist = rebuild(renumber, num, loads, box, wall_hist, ref_pos,
                                                 pairs, hist, cut + skin)
                     track[0] = 0.0
-            _pair_forces(x, vp, wp, radius, invm, P, lengths, periodic, pairs, rows, hist, cut,
-                         dt, fc, tc)
+            _pair_forces(num, vp, wp, box, P, pairs, rows, hist, cut, dt)
     _kick(num, loads)
     for k in range(x.shape[0]):
         pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]] = x[k], v[k], w[k]
