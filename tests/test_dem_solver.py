@@ -112,8 +112,11 @@ def test_dry_settling_into_a_packing():
     # strong gravity: free-fall speeds ~ 1 m/s; settled means ~1000 times slower (spheres may
     # keep rolling: the contact model has no rolling resistance)
     dem = DemSolver(s, [CONTACT], [6e-6] * 3, [True, True, False], gravity=(0, 0, -1e6))
-    while dem.time < 2e-4 and not (dem.time > 0 and np.abs(s.velocity).max() < 1e-3):
-        dem.advance(50 * dem.contact_time())  # outer steps of 50 contact times, until settled
+    t_end = 2e-4  # outer steps of 50 contact times, until every speed is below 1 mm/s
+    while dem.time < t_end * (1 - 1e-12):
+        dem.advance(min(50 * dem.contact_time(), t_end - dem.time))
+        if float((s.velocity**2).sum(axis=1).max()) < 1e-3**2:
+            break
     assert s.position[:, 2].mean() < z0
     assert np.all(s.position[:, 2] > R * 0.99)  # on the floor, overlaps small
     assert np.abs(s.velocity).max() < 2e-3

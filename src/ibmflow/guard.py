@@ -62,7 +62,8 @@ class StabilityGuard:
             if bad.size:
                 self.fail(f"particle {name}", f"non-finite particle {name}",
                           where=f"particle {bad[0][0]} ({len(bad)} values)")
-        for found in (check_walls(sim), check_pairs(sim)):
+        for check in (check_walls, check_pairs):
+            found = check(sim)
             if found is not None:
                 self.fail("particle position", *found)
 

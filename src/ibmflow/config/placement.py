@@ -19,8 +19,11 @@ _KEEP = 8
 
 
 def scene_particles(scene) -> ParticleState:
-    """A copy of the spheres of ``scene.particles`` in its domain (built once per content)."""
+    """A copy of the spheres of ``scene.particles`` in its domain (built once per content; a
+    section with aggregates is built every time: its packing is a file that may change)."""
     dom = scene.domain
+    if any(isinstance(g, AggregateGroup) for g in scene.particles.groups):
+        return build_particles(scene.particles, dom.lengths, dom.periodic)
     key = (scene.particles.model_dump_json(), tuple(dom.lengths), tuple(dom.periodic))
     state = _BUILT.get(key)
     if state is None:

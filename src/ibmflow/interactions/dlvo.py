@@ -26,7 +26,7 @@ from scipy.special import lambertw
 
 from ibmflow.config.base import Length
 from ibmflow.interactions.base import allowed_stiffness, bound_text, stiffness_dt
-from ibmflow.interactions.colloidal import Colloidal, ColloidalParams
+from ibmflow.interactions.colloidal import Colloidal, ColloidalParams, check_ranges
 
 EPS0 = 8.8541878128e-12  # F/m
 KB = 1.380649e-23  # J/K
@@ -163,10 +163,10 @@ class DLVO(Colloidal):
         relative_permittivity: Annotated[float, Field(gt=0)] = 78.4
 
         @model_validator(mode="after")
-        def _check(self):
+        def _ranges(self):  # replaces the base's check: the double layer's first
             if (self.debye_length is None) == (self.ionic_strength is None):
                 raise ValueError("give exactly one of debye_length and ionic_strength")
-            return self
+            return check_ranges(self, "cutoff", "outer_range")
 
         def debye(self) -> float:
             if self.debye_length is not None:
