@@ -21,12 +21,12 @@ class InstabilityError(RuntimeError):
 
 
 class StabilityGuard:
-    def __init__(self, config: Guard | None = None):
+    def __init__(self, sim, config: Guard | None = None):
+        self.sim = sim
         self.config = config if config is not None else Guard()
         self.last_good = LastGood()
         self.failure_checkpoint = None  # path where a failure saves the last good state
         self._start_rate: float | None = None  # sum max|u_i|/h_i of the field a step starts from
-        self.sim = None
 
     def reset(self) -> None:
         """After a restart: nothing kept, the start field scanned anew."""
@@ -34,7 +34,6 @@ class StabilityGuard:
         self._start_rate = None
 
     def before_step(self, sim) -> None:
-        self.sim = sim
         if self.last_good.state is None and self.config.keep_last_good:
             views = state_views(sim)
             bad = [k for k, v in views.items() if isinstance(v, np.ndarray)
@@ -48,7 +47,6 @@ class StabilityGuard:
             self._start_rate = sum(s / hi for s, hi in zip(speeds, sim.grid.spacing))
 
     def __call__(self, sim) -> None:
-        self.sim = sim
         if sim.particles is not None:
             self._particles(sim)
         if sim.fluid is not None:

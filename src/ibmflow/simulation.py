@@ -69,9 +69,6 @@ class Simulation:
         self.scene = scene
         self.threads = set_threads(threads)
         self.model = m = assemble(scene, self.threads)
-        self.grid, self.fluid, self.particles, self.dem = m.grid, m.fluid, m.particles, m.dem
-        self.forcing, self.history, self.wall_history = m.coupling, m.history, m.wall_history
-        self.rho, self.nu = m.rho, m.nu
         self.gravity_now = np.array(scene.gravity, float)  # the stage's (ibmflow.stages)
         self.time = 0.0
         self.step_count = 0
@@ -85,12 +82,22 @@ class Simulation:
         self.steady_rate = math.inf
         self.last_cfl = 0.0
         out = getattr(scene, "output", None)
-        self.guard = StabilityGuard(out.guard if out is not None else None)
-        self.guard.sim = self
+        self.guard = StabilityGuard(self, out.guard if out is not None else None)
         self.timestep = TimeStepControl(scene, m)
         from ibmflow.stages import StageController
 
         self.stages = StageController(self)
+
+    # the assembled parts (``ibmflow.model.Model``), None where the scene has not the part
+    grid = property(lambda self: self.model.grid)
+    fluid = property(lambda self: self.model.fluid)
+    particles = property(lambda self: self.model.particles)
+    dem = property(lambda self: self.model.dem)
+    forcing = property(lambda self: self.model.coupling)
+    history = property(lambda self: self.model.history)
+    wall_history = property(lambda self: self.model.wall_history)
+    rho = property(lambda self: self.model.rho)
+    nu = property(lambda self: self.model.nu)
 
     @property
     def viscous_limit(self) -> float:
