@@ -67,8 +67,9 @@ class ForcingScheme:
         """Called once with the fluid's kinematic viscosity, before the first step."""
         self.nu = nu
 
-    def update_geometry(self, state, origin, alpha, B) -> None:
-        """Called once per step after the shared boxes and volume fractions are computed."""
+    def update_geometry(self, state, origin, solid, B) -> None:
+        """Called once per step after the shared boxes and the covered nodes (``solid``, an
+        ``ibmflow.forcing.solid.SolidRuns``) are computed."""
 
     def begin_stage(self, stage: int, adt: float) -> None:
         """Called before ``apply`` in each RK stage (0, 1, 2) with its alpha * dt."""

@@ -20,6 +20,7 @@ import numpy as np
 
 from ibmflow.box import minimum_image
 from ibmflow.forcing import geometry as geo
+from ibmflow.forcing import solid
 from ibmflow.particles.motion import mobility, newton_euler
 from ibmflow.particles.state import FIXED, ParticleState
 
@@ -51,7 +52,7 @@ class ParticleCoupling:
         self.B = geo.box_size(float(np.max(state.radius)) if n else h, h, scheme.margin)
         self._groups = None
         self._grouped_at = None
-        self.alpha = np.zeros((n, 3, self.B, self.B, self.B))
+        self.solid = None  # the covered nodes and their fractions (ibmflow.forcing.solid)
         # the scheme forces the predicted velocity (before the projection), or the projected one
         self.before_projection = scheme.stage == "pre_projection"
         # forcing before the projection sees the last pressure gradient (``FluidSolver.predict``)
@@ -92,8 +93,8 @@ class ParticleCoupling:
         if self.moving or self._grouped_at is None:  # fixed particles: geometry once
             sp = np.array(g.spacing)
             self.origin = geo.box_origins(st.position, sp, self.B)
-            geo.volume_fractions(st.position, st.radius, self.origin, sp, self.B, self.alpha)
-            self.scheme.update_geometry(st, self.origin, self.alpha, self.B)
+            self.solid = solid.SolidRuns(st, self.origin, g, self.B)
+            self.scheme.update_geometry(st, self.origin, self.solid, self.B)
             self._regroup()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
@@ -177,9 +178,10 @@ class ParticleCoupling:
         st, g = self.state, self.grid
         n = len(st)
         lin, ang = np.zeros((n, 3)), np.zeros((n, 3))
-        u, v, w = self.fluid.velocity
-        geo.inside_momentum(u, v, w, st.position, self.origin, np.array(g.spacing),
-                            np.array(g.periodic), np.array(g.cells), self.B, self.alpha, lin, ang)
+        views, shape = solid.flat(self.fluid.velocity)
+        sr = self.solid
+        solid.inside_momentum(*views, shape, st.position, self.origin, np.array(g.spacing), sr.rstart,
+                              sr.runs, sr.frac, lin, ang)
         return self.rho_f * lin, self.rho_f * ang
 
     def impulses(self, dt: float) -> None:

@@ -90,7 +90,7 @@ class DirectForcing(ForcingScheme):
                 f"{self.step_residual:.3g} (tolerance {self.params.viscous_tolerance:g}, failure "
                 f"above {MARKER_FAILURE:g}; max_iterations {self.params.max_iterations})")
 
-    def update_geometry(self, state, origin, alpha, B) -> None:
+    def update_geometry(self, state, origin, solid, B) -> None:
         if self._radii is None or not np.array_equal(self._radii, state.radius):
             self._build_markers(state)
         g = self.grid

@@ -162,7 +162,7 @@ class GhostCell(ForcingScheme):
     class Params(CouplingParams):
         kind: Literal["ghost_cell"] = "ghost_cell"
 
-    def update_geometry(self, state, origin, alpha, B) -> None:
+    def update_geometry(self, state, origin, solid, B) -> None:
         g = self.grid
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
                 np.array(g.cells), B)
