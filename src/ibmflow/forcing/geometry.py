@@ -42,6 +42,8 @@ def wrap_index(I, n, periodic, upper):
     ``upper`` is the last valid interior index (n, or n-1 for the wall-normal component).
     """
     if periodic:
+        if 1 <= I <= n:  # the common case, without a division
+            return I
         return (I - 1) % n + 1
     if I < 1 or I > upper:
         return -1
