@@ -160,8 +160,8 @@ def test_a_marker_solve_that_fails_stops_the_run_naming_it():
     once, with the residual, the dt as a multiple of the explicit limit and what to change."""
     from ibmflow.simulation import InstabilityError
 
-    sets = ZH[:1] + ["time.viscous=crank_nicolson", "time.end=100", "forcing.max_iterations=1",
-                     "forcing.viscous_tolerance=1e-6"]
+    sets = ZH[:1] + ["time.viscous=crank_nicolson", "time.end=100",
+                     "forcing.viscous_max_iterations=1", "forcing.viscous_tolerance=1e-6"]
     sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", sets), 1)
     limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
     sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", sets + [f"time.dt={100 * limit}"]), 1)

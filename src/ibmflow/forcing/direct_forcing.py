@@ -57,7 +57,12 @@ class DirectForcing(ForcingScheme):
                               "marker velocities in the system coupled through the implicit "
                               "viscous solve (each iteration one Helmholtz solve)")
         max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
-            50, description="cg: iterations per particle, component and stage at most")
+            10, description="cg: iterations per particle, component and stage at most (the "
+                            "solve goes on from the last step's solution, so a steady state "
+                            "meets the constraint whatever the cap; docs/forcing.md)")
+        viscous_max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
+            50, description="cg with an implicit time.viscous: iterations of the system "
+                            "coupled through the implicit viscous solve per stage at most")
         iterations: Annotated[int, Field(ge=1, le=20)] = Field(
             2, description="passes: multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
@@ -88,7 +93,8 @@ class DirectForcing(ForcingScheme):
             return ""
         return (f"the marker system inside the implicit viscous solve ended at relative residual "
                 f"{self.step_residual:.3g} (tolerance {self.params.viscous_tolerance:g}, failure "
-                f"above {MARKER_FAILURE:g}; max_iterations {self.params.max_iterations})")
+                f"above {MARKER_FAILURE:g}; viscous_max_iterations "
+                f"{self.params.viscous_max_iterations})")
 
     def update_geometry(self, state, origin, solid, B) -> None:
         if self._radii is None or not np.array_equal(self._radii, state.radius):
@@ -290,7 +296,7 @@ class DirectForcing(ForcingScheme):
         tol2 = self.params.viscous_tolerance ** 2
         it = 0
         best = (rr, x.copy())
-        while rr > tol2 * bb and rz > 0.0 and it < self.params.max_iterations:
+        while rr > tol2 * bb and rz > 0.0 and it < self.params.viscous_max_iterations:
             qq, F = apply_a(d)
             dq = dot(d, qq)
             if dq <= 0.0:

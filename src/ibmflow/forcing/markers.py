@@ -138,10 +138,50 @@ def _diagonal(IDX, W, l, c, nx, scale):
 
 
 @nb.njit(cache=True, nogil=True)
-def _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, scale, tol, maxit, buf, d, q, z):
+def _local_stencil(LOC, W, n0, nl, c, nx, dims, li, lw):
+    """Each marker's nodes in the particle's local box as flat indices li[k, :] and their kernel
+    weights lw[k, :] (the product over the axes; weight 0 where a node lies outside a wall)."""
+    for k in range(nl):
+        l = n0 + k
+        m = 0
+        for a in range(nx):
+            ia = LOC[l, c, 0, a]
+            for b in range(nx):
+                ib = LOC[l, c, 1, b]
+                wab = W[l, c, 0, a] * W[l, c, 1, b]
+                for e in range(nx):
+                    ie = LOC[l, c, 2, e]
+                    if ia < 0 or ib < 0 or ie < 0:
+                        li[k, m] = 0
+                        lw[k, m] = 0.0
+                    else:
+                        li[k, m] = (ia * dims[1] + ib) * dims[2] + ie
+                        lw[k, m] = wab * W[l, c, 2, e]
+                    m += 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _local_apply(li, lw, nl, scale, d, buf, q):
+    """q = (dV/h^3) W W^T d in the local box (buf is the scratch, flat, left zero)."""
+    ns = li.shape[1]
+    for k in range(nl):
+        val = scale * d[k]
+        for m in range(ns):
+            buf[li[k, m]] += lw[k, m] * val
+    for k in range(nl):
+        acc = 0.0
+        for m in range(ns):
+            acc += lw[k, m] * buf[li[k, m]]
+        q[k] = acc
+    for k in range(nl):
+        for m in range(ns):
+            buf[li[k, m]] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def _local_pcg(x, r, dg, bb, li, lw, nl, scale, tol, maxit, buf, d, q, z):
     """Jacobi-preconditioned CG on one particle's (dV/h^3) W W^T x = b in its local box, from x
     with residual r (both updated), to |r| <= tol |b|; returns the iterations taken."""
-    nl = x.shape[0]
     rr = 0.0
     rz = 0.0
     for k in range(nl):
@@ -152,16 +192,9 @@ def _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, scale, tol, maxit, buf, d, q, z)
     stop = tol * tol * bb
     it = 0
     while rr > stop and rz > 0.0 and it < maxit:
-        buf[:] = 0.0
-        for k in range(nl):
-            l = n0 + k
-            _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                    W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * d[k])
+        _local_apply(li, lw, nl, scale, d, buf, q)
         dq = 0.0
         for k in range(nl):
-            l = n0 + k
-            q[k] = _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                           W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
             dq += d[k] * q[k]
         if dq <= 0.0:
             break
@@ -194,7 +227,9 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
         p = members[m]
         n0, n1 = mk_start[p], mk_start[p + 1]
         nl = n1 - n0
-        buf = np.zeros((dims[0], dims[1], dims[2]))
+        buf = np.zeros(dims[0] * dims[1] * dims[2])
+        li = np.empty((nl, nx * nx * nx), np.int64)
+        lw = np.empty((nl, nx * nx * nx))
         b = np.zeros(nl)
         x = np.zeros(nl)
         r = np.zeros(nl)
@@ -222,19 +257,14 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
             bb = 0.0
             for k in range(nl):
                 bb += b[k] * b[k]
+            _local_stencil(LOC, W, n0, nl, c, nx, dims, li, lw)
             for k in range(nl):
                 r[k] = b[k]
             if warm != 0.0:  # r = b - A x0
-                buf[:] = 0.0
+                _local_apply(li, lw, nl, scale, x, buf, q)
                 for k in range(nl):
-                    l = n0 + k
-                    _spread(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                            W[l, c, 0], W[l, c, 1], W[l, c, 2], nx, scale * x[k])
-                for k in range(nl):
-                    l = n0 + k
-                    r[k] -= _interp(buf, LOC[l, c, 0], LOC[l, c, 1], LOC[l, c, 2],
-                                    W[l, c, 0], W[l, c, 1], W[l, c, 2], nx)
-            it = _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, scale, tol, maxit, buf, d, q, z)
+                    r[k] -= q[k]
+            it = _local_pcg(x, r, dg, bb, li, lw, nl, scale, tol, maxit, buf, d, q, z)
             most = max(most, it)
             for k in range(nl):
                 l = n0 + k
@@ -274,7 +304,9 @@ def local_marker_solve(bvec, c, mk_start, IDX, W, LOC, dims, nx, scale, tol, max
     for p in prange(mk_start.shape[0] - 1):
         n0, n1 = mk_start[p], mk_start[p + 1]
         nl = n1 - n0
-        buf = np.zeros((dims[0], dims[1], dims[2]))
+        buf = np.zeros(dims[0] * dims[1] * dims[2])
+        li = np.empty((nl, nx * nx * nx), np.int64)
+        lw = np.empty((nl, nx * nx * nx))
         x = np.zeros(nl)
         r = np.zeros(nl)
         d = np.zeros(nl)
@@ -288,6 +320,7 @@ def local_marker_solve(bvec, c, mk_start, IDX, W, LOC, dims, nx, scale, tol, max
             dg[k] = 1.0 / dd if dd > 0.0 else 0.0
             r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
             bb += r[k] * r[k]
-        _local_pcg(x, r, dg, bb, n0, c, LOC, W, nx, sc, tol, maxit, buf, d, q, z)
+        _local_stencil(LOC, W, n0, nl, c, nx, dims, li, lw)
+        _local_pcg(x, r, dg, bb, li, lw, nl, sc, tol, maxit, buf, d, q, z)
         for k in range(nl):
             out[n0 + k] = x[k]
