@@ -14,8 +14,9 @@ Every case is warmed up, its state saved, and each timing restarts from that sta
 repeats (and both N) time the same physical interval: a dissipative gas cools as it runs, and an
 unequal number of steps per N would compare a hot gas with a cold one. The cases run
 round-robin in one process, so load from other programs spreads over all of them; the figures
-are the minimum over the rounds of the thread's CPU time per step (the median in brackets).
-The DEM loop is serial: one thread.
+are the minimum over the rounds of the wall time per step (the median in brackets). One thread,
+and for the large cases two as well (the pairs in parallel, the same trajectories to the bit:
+dem/pairs.py); the speed-up is printed from the same rounds.
 
     python benchmarks/dem.py [--quick] [--rounds N]
 
@@ -34,6 +35,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from machine import bandwidth_line, floor_ns
@@ -121,8 +123,10 @@ def contacts(dem) -> float:
 class Case:
     """One setup, warmed up; ``time()`` restores the saved state and times ``steps`` sub-steps."""
 
-    def __init__(self, label, n, dem, steps):
+    def __init__(self, label, n, dem, steps, threads=1):
         self.label, self.n, self.dem, self.steps = label, n, dem, steps
+        self.threads = threads
+        numba.set_num_threads(threads)
         self.dt = dem.contact_time() / STEPS_PER_CONTACT
         dem.advance(self.dt * 50 * (1 - 1e-9))  # compile, settle the jitter
         self.saved = {k: np.copy(v) for k, v in dem.state_dict().items()}
@@ -132,10 +136,11 @@ class Case:
 
     def time(self) -> None:
         self.dem.load_state_dict(self.saved)
+        numba.set_num_threads(self.threads)
         r0 = self.dem.rebuilds
-        t = time.thread_time()
+        t = time.perf_counter()
         self.dem.advance(self.dt * self.steps * (1 - 1e-9))
-        self.times.append((time.thread_time() - t) / self.steps)
+        self.times.append((time.perf_counter() - t) / self.steps)
         assert self.dem.substeps == self.steps
         self.rebuilds = self.dem.rebuilds - r0
 
@@ -151,7 +156,8 @@ class Case:
         # per contact only where contacts carry the cost (not in the dilute gas)
         ns = min(self.times) / self.c * 1e9 if self.c > 0.5 * self.n else float("nan")
         # coordination number 2 contacts / N (LAMMPS's "contacts per particle"), cost per contact
-        return (f"{self.label:<38s} {self.n:>6d} {2 * self.pp / self.n:>7.2f} {self.us:>9.3f} "
+        return (f"{self.label:<34s} {self.threads:>3d} {self.n:>6d} {2 * self.pp / self.n:>7.2f} "
+                f"{self.us:>9.3f} "
                 f"({self.us_median:.3f}) {ns:>9.1f} {100 * self.rebuilds / self.steps:>8.1f}")
 
 
@@ -161,7 +167,7 @@ def run_rounds(cases, rounds: int) -> None:
             c.time()
 
 
-HEADER = (f"{'case':<38s} {'N':>6s} {'coord.':>7s} {'us/part/step (median)':>21s} "
+HEADER = (f"{'case':<34s} {'thr':>3s} {'N':>6s} {'coord.':>7s} {'us/part/step (median)':>21s} "
           f"{'ns/contact':>9s} {'rebuilds/100 steps':>8s}")
 
 COPY = textwrap.dedent('''
@@ -188,7 +194,7 @@ def main() -> None:
     rounds = args.rounds or (3 if args.quick else 9)
     steps = 60 if args.quick else 200
     print(f"ibmflow DEM benchmark: dt = t_c / 37, {steps} steps per timing from a saved state, "
-          f"{rounds} rounds round-robin, thread CPU time, 1 thread (the DEM loop is serial)")
+          f"{rounds} rounds round-robin, wall time, 1 and 2 threads")
     line, bw = bandwidth_line([1])
     # bandwidth floor per particle and sub-step: the sweep reads position, velocity, angular
     # velocity, force, torque and 4 constants (19 doubles) and writes position, velocities,
@@ -203,10 +209,21 @@ def main() -> None:
                 cases.append(Case(label + mlabel, n, make(setup, n, models), steps))
     cases.append(Case("settled bed, shuffled input order", 10_000,
                       make(settled_bed, 10_000, [CONTACT], shuffle=True), steps))
-    run_rounds(cases, rounds)
+    two = []
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        for setup, label, models in ((settled_bed, "settled bed", [CONTACT]),
+                                     (settled_bed, "settled bed + vdW", [CONTACT, VDW]),
+                                     (dilute_gas, "dilute gas", [CONTACT])):
+            for n in (400, 10_000):
+                two.append(Case(label, n, make(setup, n, models), steps, threads=2))
+    run_rounds(cases + two, rounds)
     fig = {(c.label, c.n): c for c in cases}
-    for c in cases:
+    for c in cases + two:
         print(c.row())
+    for c in two:
+        r = fig[(c.label, c.n)].us / c.us
+        print(f"{c.label}, {c.n}: 2 threads {c.us:.3f} us/particle/step, speed-up over 1 thread "
+              f"{r:.2f} (aim >= 1.7 at 10 000)")
     for label in ("settled bed", "settled bed + vdW", "dilute gas", "dilute gas + vdW"):
         r = fig[(label, 10_000)].us / fig[(label, 400)].us
         print(f"scaling {label}: cost per particle at 10 000 / at 400 = {r:.2f} (aim <= 1.5)")

@@ -144,14 +144,23 @@ def test_the_dem_sweeps_compile_without_reference_counting():
     params = SpringDashpot.Params(**SpringDashpot.example)
     dem = DemSolver(st, [params], [4e-6] * 3, [True] * 3)
     dt, z = 1e-9, np.zeros((1, 3))
+    terms, active = np.zeros((len(dem._pairs), 6)), np.zeros(len(dem._pairs), np.uint8)
+    cols, colpairs = dem._mod.columns(dem._pairs, len(st))
     args = {"_pair_forces": (dem._numbered(), dem._v, dem._w, dem._box(), dem._P, dem._pairs,
                              dem.rows, dem.hist, dem.cut, dt),
+            "_pair_terms": (dem._numbered(), dem._v, dem._w, dem._box(), dem._P, dem._pairs,
+                            dem.rows, dem.hist, dem.cut, dt, terms, active),
+            "_gather_pairs": (dem._numbered(), dem._pairs, dem.rows, cols, colpairs, terms, active),
             "_sweep": (True, dt, dem._numbered(), dem._box(),
                        Loads(0, z, z, np.array([[1.0, dt / 2, 1.0, dt / 2]])), dem._P,
-                       dem.wall_hist, dem.cut)}
+                       dem.wall_hist, dem.cut, np.zeros(len(st)), False, dem._pairs, dem.rows,
+                       dem.rows, dem.rows, np.zeros((0, 6)), np.zeros(0, np.uint8))}
+    args["_sweep_threads"] = args["_sweep"]
     for name, values in args.items():
         compiled = getattr(dem._mod, name)
         assert compiled.targetoptions.get("_nrt") is False, name
+        if compiled.targetoptions.get("parallel"):
+            continue  # its loop body is compiled apart, out of inspect_llvm's sight
         sig = tuple(numba.typeof(v) for v in values)
         fresh = njit(**loop.NO_REFCOUNT)(compiled.py_func)
         fresh.compile(sig)

@@ -1,9 +1,9 @@
 """Generate and compile the DEM loop for one combination of interaction models.
 
-The loop template (``loop.py``) is joined with a ``pair_force`` that calls each model's ``pair``
-in turn and sums the forces; the result is written to a cache folder as a real module so that
-numba's ``cache=True`` works for it, and so that built-ins and plugins are compiled into the same
-loop, inlined alike. The file name hashes the template, the models and their source files, so a
+The loop templates (``loop.py``, then ``pairs.py``) are joined with a ``pair_force`` that calls
+each model's ``pair`` in turn and sums the forces; the result is written to a cache folder as a
+real module so that numba's ``cache=True`` works for it, and so that built-ins and plugins are
+compiled into the same loop, inlined alike. The file name hashes the template, the models and their source files, so a
 changed model gives a fresh module (numba does not track changes in called functions).
 """
 
@@ -64,6 +64,8 @@ def _source(models: list[type]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# the template files, joined in this order
+TEMPLATES = ("loop.py", "pairs.py")
 # the modules whose kernels the template calls (numba's cache does not see their changes)
 HELPERS = ("particles/motion.py", "particles/neighbours.py", "box.py")
 
@@ -84,7 +86,7 @@ def _fingerprint(models: list[type], text: str) -> str:
 
 def dem_module(models: list[type]) -> ModuleType:
     """The compiled-loop module for these model classes, in this order."""
-    template = (Path(__file__).parent / "loop.py").read_text()
+    template = "\n\n".join((Path(__file__).parent / t).read_text() for t in TEMPLATES)
     text = template + _source(models)
     key = _fingerprint(models, text)
     if key in _LOADED:

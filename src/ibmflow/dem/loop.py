@@ -14,14 +14,14 @@ the opening kick of this one (the same force, so the same numbers as two sweeps)
 predicted velocity, the largest speed and the wall forces (which start the force sums); then one
 sweep over the pairs adds the pair forces.
 
-This file is read as text by ``ibmflow.dem.codegen``; the names below are placeholders that the
-generated module redefines.
+This file and ``pairs.py`` (the pair sweeps) are read as text by ``ibmflow.dem.codegen``; the
+names below are placeholders that the generated module redefines.
 """
 
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ibmflow.box import near, wall_gap
 from ibmflow.dem.history import carry_history, remap_history
@@ -72,8 +72,7 @@ def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall
     """Set fc[i], tc[i] to the forces of the walls on sphere i (zero if none reaches it).
 
     The same as the wall part of ``_sweep``, which inlines it (a call with this many array
-    arguments per particle costs more than the work). Sphere i's history with walls[w] is row
-    i * len(walls) + w of wall_hist."""
+    arguments per particle costs more than the work). Sphere i's history with walls[w] is row i * len(walls) + w of wall_hist."""
     fx = fy = fz = tx = ty = tz = 0.0
     ri = radius[i]
     nw = walls.shape[0]
@@ -104,82 +103,6 @@ def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall
     tc[i, 2] = tz
 
 
-@njit(cache=True, **NO_REFCOUNT)
-def _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt):
-    """Add the force and torque of every listed pair within reach to num.fc, num.tc, at the
-    velocities ``vel``, ``omg`` (the current ones, or those predicted to the sub-step's end).
-
-    The pairs of sphere i are pairs[rows[i]:rows[i + 1]] (a half list, j > i); i's sums are
-    kept in registers over its row."""
-    pos, radius, invm, fc, tc = num.x, num.radius, num.invm, num.fc, num.tc
-    lengths, periodic = box.lengths, box.periodic
-    lx, ly, lz = lengths[0], lengths[1], lengths[2]
-    px, py, pz = periodic[0], periodic[1], periodic[2]
-    nh = hist.shape[1]
-    for i in range(pos.shape[0]):
-        m0 = rows[i]
-        m1 = rows[i + 1]
-        if m0 == m1:
-            continue
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        uxi, uyi, uzi = vel[i, 0], vel[i, 1], vel[i, 2]
-        ri = radius[i]
-        oxi, oyi, ozi = ri * omg[i, 0], ri * omg[i, 1], ri * omg[i, 2]
-        mi = invm[i]
-        sfx = sfy = sfz = 0.0
-        scx = scy = scz = 0.0
-        for m in range(m0, m1):
-            j = pairs[m, 1]
-            wi = mi + invm[j]
-            if wi == 0.0:
-                continue
-            dx = near(xi - pos[j, 0], lx, px)
-            dy = near(yi - pos[j, 1], ly, py)
-            dz = near(zi - pos[j, 2], lz, pz)
-            rj = radius[j]
-            reach = ri + rj + cut
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 > reach * reach:
-                for q in range(nh):
-                    hist[m, q] = 0.0
-                continue
-            dist = math.sqrt(d2)
-            inv = 1.0 / dist
-            nx = dx * inv
-            ny = dy * inv
-            nz = dz * inv
-            wx = oxi + rj * omg[j, 0]
-            wy = oyi + rj * omg[j, 1]
-            wz = ozi + rj * omg[j, 2]
-            vx = uxi - vel[j, 0] - (wy * nz - wz * ny)
-            vy = uyi - vel[j, 1] - (wz * nx - wx * nz)
-            vz = uzi - vel[j, 2] - (wx * ny - wy * nx)
-            fx, fy, fz = pair_force(P, dist - ri - rj, nx, ny, nz, vx, vy, vz,
-                                    ri * rj / (ri + rj), 1.0 / wi, dt, hist, m)
-            sfx += fx
-            sfy += fy
-            sfz += fz
-            fc[j, 0] -= fx
-            fc[j, 1] -= fy
-            fc[j, 2] -= fz
-            # torques -r n x F on both spheres (seed eq. 87)
-            cx = ny * fz - nz * fy
-            cy = nz * fx - nx * fz
-            cz = nx * fy - ny * fx
-            scx += cx
-            scy += cy
-            scz += cz
-            tc[j, 0] -= rj * cx
-            tc[j, 1] -= rj * cy
-            tc[j, 2] -= rj * cz
-        fc[i, 0] += sfx
-        fc[i, 1] += sfy
-        fc[i, 2] += sfz
-        tc[i, 0] -= ri * scx
-        tc[i, 1] -= ri * scy
-        tc[i, 2] -= ri * scz
-
-
 @njit(cache=True)
 def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
     """Contact forces and torques of every wall and every listed pair into num.fc, num.tc
@@ -197,25 +120,32 @@ def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
     _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt)
 
 
-@njit(cache=True, **NO_REFCOUNT)
-def _sweep(close, dt, num, box, loads, P, wall_hist, cut):
-    """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces.
+def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, pairs, rows, cols,
+                   colpairs, terms, active):
+    """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces; with
+    ``gather``, each sphere first adds the last sub-step's pair terms (``gather_sphere``: its
+    kick needs only its own force). Compiled twice: ``_sweep`` (serial) and
+    ``_sweep_threads`` (spheres in parallel, each touching its own rows only).
 
     aext, bext: external linear and angular accelerations, one row per sphere or one for all.
     relax: the half-step kick of dv/dt = a - gamma v as v <- E v + G a (E = exp(-gamma dt/2),
     G = (1 - E)/gamma; E = 1, G = dt/2 without drag), columns E, G for translation and for
-    rotation, one row per sphere or one for all. Returns the largest squared drift speed."""
+    rotation, one row per sphere or one for all. v2[i] is sphere i's squared drift speed. The
+    arrays are unpacked before the loop: taken from the records inside a parallel loop, numba
+    lost their writes."""
     pos, vel, omg, radius, invm, invi, constraint = num.x, num.v, num.w, num.radius, num.invm, \
         num.invi, num.constraint
     fc, tc, vp, wp = num.fc, num.tc, num.vp, num.wp
     lengths, periodic, walls, wall_vel = box
     flow_axis, aext, bext, relax = loads
-    v2max = 0.0
     nw = walls.shape[0]
-    one = aext.shape[0] == 1
-    onerel = relax.shape[0] == 1
-    for i in range(pos.shape[0]):
+    es = 0 if aext.shape[0] == 1 else 1  # one row for all, or one per sphere
+    qs = 0 if relax.shape[0] == 1 else 1
+    for i in prange(pos.shape[0]):
+        if gather:
+            gather_sphere(i, radius, fc, tc, pairs, rows, cols, colpairs, terms, active)
         con = constraint[i]
+        vv = 0.0
         if con == FIXED:
             for a in range(3):
                 vp[i, a] = vel[i, a]
@@ -223,63 +153,65 @@ def _sweep(close, dt, num, box, loads, P, wall_hist, cut):
             if HAS_MODELS:
                 fc[i, 0] = fc[i, 1] = fc[i, 2] = 0.0
                 tc[i, 0] = tc[i, 1] = tc[i, 2] = 0.0
-            continue
-        mi = invm[i]
-        ii = invi[i]
-        e = 0 if one else i
-        q = 0 if onerel else i
-        ev, gv, ew, gw = relax[q, 0], relax[q, 1], relax[q, 2], relax[q, 3]
-        v2 = 0.0
-        for a in range(3):
-            ga = gv * (fc[i, a] * mi + aext[e, a])
-            ta = gw * (tc[i, a] * ii + bext[e, a])
-            v = vel[i, a]
-            w = omg[i, a]
-            if close:
+        else:
+            mi = invm[i]
+            ii = invi[i]
+            e = i * es
+            q = i * qs
+            ev, gv, ew, gw = relax[q, 0], relax[q, 1], relax[q, 2], relax[q, 3]
+            for a in range(3):
+                ga = gv * (fc[i, a] * mi + aext[e, a])
+                ta = gw * (tc[i, a] * ii + bext[e, a])
+                v = vel[i, a]
+                w = omg[i, a]
+                if close:
+                    v = constrained(ev * v + ga, con, a, flow_axis)
+                    w = ew * w + ta
                 v = constrained(ev * v + ga, con, a, flow_axis)
                 w = ew * w + ta
-            v = constrained(ev * v + ga, con, a, flow_axis)
-            w = ew * w + ta
-            vel[i, a] = v
-            omg[i, a] = w
-            v2 += v * v
-            x = pos[i, a] + dt * v
-            la = lengths[a]
-            if periodic[a] and (x < 0.0 or x >= la):
-                x -= la * math.floor(x / la)
-            pos[i, a] = x
-            vp[i, a] = constrained(ev * v + ga, con, a, flow_axis)
-            wp[i, a] = ew * w + ta
-        v2max = max(v2max, v2)
-        if HAS_MODELS:  # wall forces start the force sums (_wall_forces, inlined)
-            fx = fy = fz = tx = ty = tz = 0.0
-            ri = radius[i]
-            for w in range(nw):
-                wl = walls[w]
-                a = wl // 2
-                gap = wall_gap(pos[i, a], ri, lengths[a], wl)
-                k = i * nw + w
-                if gap > cut:
-                    for q in range(wall_hist.shape[1]):
-                        if wall_hist[k, q] != 0.0:
-                            wall_hist[k, q] = 0.0
-                    continue
-                gx, gy, gz, sx, sy, sz = _wall_force(P, wl, gap, ri, 1.0 / mi, vp[i, 0],
-                                                     vp[i, 1], vp[i, 2], wp[i, 0], wp[i, 1],
-                                                     wp[i, 2], wall_vel, wall_hist, k, dt)
-                fx += gx
-                fy += gy
-                fz += gz
-                tx += sx
-                ty += sy
-                tz += sz
-            fc[i, 0] = fx
-            fc[i, 1] = fy
-            fc[i, 2] = fz
-            tc[i, 0] = tx
-            tc[i, 1] = ty
-            tc[i, 2] = tz
-    return v2max
+                vel[i, a] = v
+                omg[i, a] = w
+                vv += v * v
+                x = pos[i, a] + dt * v
+                la = lengths[a]
+                if periodic[a] and (x < 0.0 or x >= la):
+                    x -= la * math.floor(x / la)
+                pos[i, a] = x
+                vp[i, a] = constrained(ev * v + ga, con, a, flow_axis)
+                wp[i, a] = ew * w + ta
+            if HAS_MODELS:  # wall forces start the force sums (_wall_forces, inlined)
+                fx = fy = fz = tx = ty = tz = 0.0
+                ri = radius[i]
+                for iw in range(nw):
+                    wl = walls[iw]
+                    ax = wl // 2
+                    gap = wall_gap(pos[i, ax], ri, lengths[ax], wl)
+                    k = i * nw + iw
+                    if gap > cut:
+                        for qh in range(wall_hist.shape[1]):
+                            if wall_hist[k, qh] != 0.0:
+                                wall_hist[k, qh] = 0.0
+                        continue
+                    gx, gy, gz, sx, sy, sz = _wall_force(P, wl, gap, ri, 1.0 / mi, vp[i, 0],
+                                                         vp[i, 1], vp[i, 2], wp[i, 0], wp[i, 1],
+                                                         wp[i, 2], wall_vel, wall_hist, k, dt)
+                    fx += gx
+                    fy += gy
+                    fz += gz
+                    tx += sx
+                    ty += sy
+                    tz += sz
+                fc[i, 0] = fx
+                fc[i, 1] = fy
+                fc[i, 2] = fz
+                tc[i, 0] = tx
+                tc[i, 1] = ty
+                tc[i, 2] = tz
+        v2[i] = vv
+
+
+_sweep = njit(cache=True, **NO_REFCOUNT)(_sweep_spheres)
+_sweep_threads = njit(cache=True, parallel=True, **NO_REFCOUNT)(_sweep_spheres)
 
 
 @njit(cache=True)
@@ -288,14 +220,14 @@ def _kick(num, loads):
     vel, omg, fc, tc, invm, invi, constraint = num.v, num.w, num.fc, num.tc, num.invm, num.invi, \
         num.constraint
     flow_axis, aext, bext, relax = loads
-    one = aext.shape[0] == 1
-    onerel = relax.shape[0] == 1
+    es = 0 if aext.shape[0] == 1 else 1
+    qs = 0 if relax.shape[0] == 1 else 1
     for i in range(vel.shape[0]):
         con = constraint[i]
         if con == FIXED:
             continue
-        e = 0 if one else i
-        q = 0 if onerel else i
+        e = i * es
+        q = i * qs
         for a in range(3):
             v = relax[q, 0] * vel[i, a] + relax[q, 1] * (fc[i, a] * invm[i] + aext[e, a])
             vel[i, a] = constrained(v, con, a, flow_axis)
@@ -358,40 +290,98 @@ def rebuild(renumber, num, loads, box, wall_hist, ref_pos, pairs, hist, reach):
 
 
 @njit(cache=True)
+def _check_list(dt, v2, num, loads, box, tracking, pairs, rows, hist, skin, cut):
+    """The Verlet list's bookkeeping after a sweep: counters[0] counts the rebuilds, counters[1]
+    those since the last renumbering; track[0] bounds the largest displacement since the last
+    rebuild (sum of dt max|v| over the steps); only when it passes skin/2 is the displacement
+    measured against ref_pos, and the list rebuilt if that passes too (the same steps as
+    measuring every step). Returns the pairs, rows and history, and whether they are new."""
+    wall_hist, ref_pos, counters, track = tracking
+    v2max = 0.0
+    for i in range(v2.shape[0]):
+        v2max = max(v2max, v2[i])
+    track[0] += dt * math.sqrt(v2max)
+    if 2.0 * track[0] > skin:
+        track[0] = _max_displacement(num.x, ref_pos, box.lengths, box.periodic)
+        if 2.0 * track[0] > skin:
+            counters[0] += 1
+            counters[1] += 1
+            renumber = counters[1] >= RENUMBER_EVERY
+            if renumber:
+                counters[1] = 0
+            pairs, rows, hist = rebuild(renumber, num, loads, box, wall_hist, ref_pos, pairs, hist,
+                                        cut + skin)
+            track[0] = 0.0
+            return pairs, rows, hist, True
+    return pairs, rows, hist, False
+
+
+@njit(cache=True)
+def _gather(spheres, num):
+    pos_u, vel_u, omg_u, _, _ = spheres
+    perm, x, v, w = num.perm, num.x, num.v, num.w
+    for k in range(x.shape[0]):
+        x[k], v[k], w[k] = pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]]
+
+
+@njit(cache=True)
+def _scatter(spheres, num):
+    pos_u, vel_u, omg_u, fc_u, tc_u = spheres
+    perm, x, v, w, fc, tc = num.perm, num.x, num.v, num.w, num.fc, num.tc
+    for k in range(x.shape[0]):
+        pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]] = x[k], v[k], w[k]
+        fc_u[perm[k]], tc_u[perm[k]] = fc[k], tc[k]
+
+
+@njit(cache=True)
 def advance(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, skin, cut):
     """nsub velocity-Verlet sub-steps of dt; returns the (possibly rebuilt) pairs, rows, history.
 
     The sub-steps run on copies numbered in cell order (``num``: x, v, w, fc, tc and the
     per-sphere constants; particle perm[k] is number k), gathered from the ``spheres`` at the
-    start and scattered back with the contact forces at the end. counters[0] counts the
-    neighbour-list rebuilds, counters[1] those since the last renumbering. track[0] bounds the
-    largest displacement since the last rebuild (sum of dt max|v| over the steps); only when it
-    passes skin/2 is the displacement measured against ref_pos, and the list rebuilt if that
-    passes too (the same steps as measuring every step)."""
-    pos_u, vel_u, omg_u, fc_u, tc_u = spheres
-    perm, x, v, w, radius, invm, invi, constraint, fc, tc, vp, wp = num
-    lengths, periodic = box.lengths, box.periodic
-    wall_hist, ref_pos, counters, track = tracking
-    for k in range(x.shape[0]):
-        x[k], v[k], w[k] = pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]]
+    start and scattered back with the contact forces at the end; the list is checked after
+    every sweep (``_check_list``)."""
+    _gather(spheres, num)
+    wall_hist = tracking.wall_hist
+    v2 = np.empty(num.x.shape[0])
+    z2 = np.zeros((0, 6))
+    z1 = np.zeros(0, np.uint8)
     for step in range(nsub):
-        v2max = _sweep(step > 0, dt, num, box, loads, P, wall_hist, cut)
+        _sweep(step > 0, dt, num, box, loads, P, wall_hist, cut, v2, False, pairs, rows, rows,
+               rows, z2, z1)  # nothing to gather: the pair sweep adds its forces itself
         if HAS_MODELS:
-            track[0] += dt * math.sqrt(v2max)
-            if 2.0 * track[0] > skin:
-                track[0] = _max_displacement(x, ref_pos, lengths, periodic)
-                if 2.0 * track[0] > skin:
-                    counters[0] += 1
-                    counters[1] += 1
-                    renumber = counters[1] >= RENUMBER_EVERY
-                    if renumber:
-                        counters[1] = 0
-                    pairs, rows, hist = rebuild(renumber, num, loads, box, wall_hist, ref_pos,
-                                                pairs, hist, cut + skin)
-                    track[0] = 0.0
-            _pair_forces(num, vp, wp, box, P, pairs, rows, hist, cut, dt)
+            pairs, rows, hist, _ = _check_list(dt, v2, num, loads, box, tracking, pairs, rows,
+                                               hist, skin, cut)
+            _pair_forces(num, num.vp, num.wp, box, P, pairs, rows, hist, cut, dt)
     _kick(num, loads)
-    for k in range(x.shape[0]):
-        pos_u[perm[k]], vel_u[perm[k]], omg_u[perm[k]] = x[k], v[k], w[k]
-        fc_u[perm[k]], tc_u[perm[k]] = fc[k], tc[k]
+    _scatter(spheres, num)
+    return pairs, rows, hist
+
+
+@njit(cache=True)
+def advance_threads(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, skin,
+                    cut):
+    """``advance`` with the pairs and the sweep in parallel, the same trajectories to the bit:
+    every pair's terms (``_pair_terms``), then in the next sub-step's sweep each sphere
+    gathers its own (``_sweep_threads``). For a loop with interaction models."""
+    _gather(spheres, num)
+    wall_hist = tracking.wall_hist
+    v2 = np.empty(num.x.shape[0])
+    cols, colpairs = columns(pairs, num.x.shape[0])
+    terms = np.empty((pairs.shape[0], 6))
+    active = np.empty(pairs.shape[0], np.uint8)
+    for step in range(nsub):
+        _sweep_threads(step > 0, dt, num, box, loads, P, wall_hist, cut, v2, step > 0, pairs,
+                       rows, cols, colpairs, terms, active)
+        pairs, rows, hist, new = _check_list(dt, v2, num, loads, box, tracking, pairs, rows,
+                                             hist, skin, cut)
+        if new:
+            cols, colpairs = columns(pairs, num.x.shape[0])
+            terms = np.empty((pairs.shape[0], 6))
+            active = np.empty(pairs.shape[0], np.uint8)
+        _pair_terms(num, num.vp, num.wp, box, P, pairs, rows, hist, cut, dt, terms, active)
+    if nsub > 0:
+        _gather_pairs(num, pairs, rows, cols, colpairs, terms, active)
+    _kick(num, loads)
+    _scatter(spheres, num)
     return pairs, rows, hist

@@ -16,6 +16,7 @@ import math
 import time as _time
 from typing import Any, Sequence
 
+import numba
 import numpy as np
 
 from ibmflow.dem.codegen import dem_module
@@ -32,6 +33,10 @@ __all__ = ["DemSolver"]
 class DemSolver:
     """Owns the particles, the interaction models, the box and the contact history.
 
+    On more than one numba thread, and from ``parallel_from`` spheres on, the pair sweep runs in
+    parallel with the serial loop's trajectories to the bit (``dem/pairs.py``); below that the
+    threads gained nothing (benchmarks/dem.py: 0.8-1.2x at 400 spheres, 1.3-1.5x at 10 000).
+
     Parameters: ``state`` (ParticleState, updated in place), ``interactions`` (list of the
     models' Params), ``lengths`` (box, m), ``periodic`` (three flags; the other axes end in
     walls at 0 and L), ``gravity`` (m/s^2), ``steps_per_contact`` (sub-steps per contact
@@ -39,6 +44,8 @@ class DemSolver:
     axis, low/high, velocity), ``skin`` (Verlet-list skin, default a tenth of the smallest
     diameter), ``max_substeps`` (sub-steps allowed per ``advance``; None: no bound).
     """
+
+    parallel_from = 2000
 
     def __init__(self, state: ParticleState, interactions: Sequence[Any], lengths, periodic,
                  gravity=(0.0, 0.0, 0.0), steps_per_contact: int = 32,
@@ -227,7 +234,10 @@ class DemSolver:
             bext = bext[self.perm]
         t0 = _time.perf_counter()
         with self._plugins("the DEM loop (numba compile, with its pair function inlined)"):
-            self._pairs, self.rows, self.hist = self._mod.advance(
+            threads = (self.models and numba.get_num_threads() > 1
+                       and len(s) >= self.parallel_from)
+            run = self._mod.advance_threads if threads else self._mod.advance
+            self._pairs, self.rows, self.hist = run(
                 nsub, dt, Spheres(s.position, s.velocity, s.angular_velocity, self._fc, self._tc),
                 self._numbered(), self._box(), Loads(s.flow_axis, aext, bext, relax),
                 Tracking(self.wall_hist, self.ref_pos, self._counters, self._track), self._P,
