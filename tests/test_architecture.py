@@ -150,11 +150,11 @@ def test_the_dem_sweeps_compile_without_reference_counting():
                              dem.rows, dem.hist, dem.cut, dt),
             "_pair_terms": (dem._numbered(), dem._v, dem._w, dem._box(), dem._P, dem._pairs,
                             dem.rows, dem.hist, dem.cut, dt, terms, active),
-            "_gather_pairs": (dem._numbered(), dem._pairs, dem.rows, cols, colpairs, terms, active),
+            "_gather_pairs": (dem._numbered(), dem.rows, cols, colpairs, terms, active),
             "_sweep": (True, dt, dem._numbered(), dem._box(),
                        Loads(0, z, z, np.array([[1.0, dt / 2, 1.0, dt / 2]])), dem._P,
-                       dem.wall_hist, dem.cut, np.zeros(len(st)), False, dem._pairs, dem.rows,
-                       dem.rows, dem.rows, np.zeros((0, 6)), np.zeros(0, np.uint8))}
+                       dem.wall_hist, dem.cut, np.zeros(len(st)), False, dem.rows, dem.rows,
+                       dem.rows, np.zeros((0, 6)), np.zeros(0, np.uint8))}
     args["_sweep_threads"] = args["_sweep"]
     for name, values in args.items():
         compiled = getattr(dem._mod, name)

@@ -120,8 +120,8 @@ def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
     _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt)
 
 
-def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, pairs, rows, cols,
-                   colpairs, terms, active):
+def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, rows, cols, colpairs,
+                   terms, active):
     """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces; with
     ``gather``, each sphere first adds the last sub-step's pair terms (``gather_sphere``: its
     kick needs only its own force). Compiled twice: ``_sweep`` (serial) and
@@ -143,7 +143,7 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, pa
     qs = 0 if relax.shape[0] == 1 else 1
     for i in prange(pos.shape[0]):
         if gather:
-            gather_sphere(i, radius, fc, tc, pairs, rows, cols, colpairs, terms, active)
+            gather_sphere(i, radius, fc, tc, rows, cols, colpairs, terms, active)
         con = constraint[i]
         vv = 0.0
         if con == FIXED:
@@ -347,8 +347,8 @@ def advance(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows, hist, 
     z2 = np.zeros((0, 6))
     z1 = np.zeros(0, np.uint8)
     for step in range(nsub):
-        _sweep(step > 0, dt, num, box, loads, P, wall_hist, cut, v2, False, pairs, rows, rows,
-               rows, z2, z1)  # nothing to gather: the pair sweep adds its forces itself
+        _sweep(step > 0, dt, num, box, loads, P, wall_hist, cut, v2, False, rows, rows, rows, z2,
+               z1)  # nothing to gather: the pair sweep adds its forces itself
         if HAS_MODELS:
             pairs, rows, hist, _ = _check_list(dt, v2, num, loads, box, tracking, pairs, rows,
                                                hist, skin, cut)
@@ -371,8 +371,8 @@ def advance_threads(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows
     terms = np.empty((pairs.shape[0], 6))
     active = np.empty(pairs.shape[0], np.uint8)
     for step in range(nsub):
-        _sweep_threads(step > 0, dt, num, box, loads, P, wall_hist, cut, v2, step > 0, pairs,
-                       rows, cols, colpairs, terms, active)
+        _sweep_threads(step > 0, dt, num, box, loads, P, wall_hist, cut, v2, step > 0, rows,
+                       cols, colpairs, terms, active)
         pairs, rows, hist, new = _check_list(dt, v2, num, loads, box, tracking, pairs, rows,
                                              hist, skin, cut)
         if new:
@@ -381,7 +381,7 @@ def advance_threads(nsub, dt, spheres, num, box, loads, tracking, P, pairs, rows
             active = np.empty(pairs.shape[0], np.uint8)
         _pair_terms(num, num.vp, num.wp, box, P, pairs, rows, hist, cut, dt, terms, active)
     if nsub > 0:
-        _gather_pairs(num, pairs, rows, cols, colpairs, terms, active)
+        _gather_pairs(num, rows, cols, colpairs, terms, active)
     _kick(num, loads)
     _scatter(spheres, num)
     return pairs, rows, hist

@@ -24,13 +24,12 @@ def _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt):
     """Add the force and torque of every listed pair within reach to num.fc, num.tc, at the
     velocities ``vel``, ``omg`` (the current ones, or those predicted to the sub-step's end).
 
-    The pairs of sphere i are pairs[rows[i]:rows[i + 1]] (a half list); i's sums are kept in registers
-    over its row."""
+    The pairs of sphere i are pairs[rows[i]:rows[i + 1]] (a half list, j > i); i's sums
+    are kept in registers over its row."""
     pos, radius, invm, fc, tc = num.x, num.radius, num.invm, num.fc, num.tc
     lengths, periodic = box.lengths, box.periodic
     lx, ly, lz = lengths[0], lengths[1], lengths[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
-    nh = hist.shape[1]
     for i in range(pos.shape[0]):
         m0 = rows[i]
         m1 = rows[i + 1]
@@ -55,7 +54,7 @@ def _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt):
             reach = ri + rj + cut
             d2 = dx * dx + dy * dy + dz * dz
             if d2 > reach * reach:
-                for q in range(nh):
+                for q in range(hist.shape[1]):
                     hist[m, q] = 0.0
                 continue
             dist = math.sqrt(d2)
@@ -99,12 +98,14 @@ def _pair_forces(num, vel, omg, box, P, pairs, rows, hist, cut, dt):
 def _pair_terms(num, vel, omg, box, P, pairs, rows, hist, cut, dt, terms, active):
     """The pair loop of ``_pair_forces`` with rows in parallel (each pair and its history are
     touched by one row only): every listed pair's force and n x F into terms[m], active[m] = 1
-    where it was evaluated. ``_gather_pairs`` then sums them per sphere in the serial order."""
+    where it was evaluated. ``_gather_pairs`` then sums them per sphere in the serial order.
+    The contact is written out as in ``_pair_forces`` (a shared inlined helper added 10 s of
+    compilation per combination of models); tests/test_dem_parallel.py holds the two to the
+    bit."""
     pos, radius, invm = num.x, num.radius, num.invm
     lengths, periodic = box.lengths, box.periodic
     lx, ly, lz = lengths[0], lengths[1], lengths[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
-    nh = hist.shape[1]
     for i in prange(pos.shape[0]):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         uxi, uyi, uzi = vel[i, 0], vel[i, 1], vel[i, 2]
@@ -124,7 +125,7 @@ def _pair_terms(num, vel, omg, box, P, pairs, rows, hist, cut, dt, terms, active
             reach = ri + rj + cut
             d2 = dx * dx + dy * dy + dz * dz
             if d2 > reach * reach:
-                for q in range(nh):
+                for q in range(hist.shape[1]):
                     hist[m, q] = 0.0
                 continue
             dist = math.sqrt(d2)
@@ -175,18 +176,13 @@ def _row_sum(j, rows, terms, active, fc, tc, rg):
 
 
 @njit(cache=True, inline="always")
-def gather_sphere(j, radius, fc, tc, pairs, rows, cols, colpairs, terms, active):
-    """Add sphere j's pair terms to num.fc[j], num.tc[j] in the order the serial loop adds
-    them: the pairs where it is the second sphere, in list order, with its own row's sum where
-    the serial loop reaches row j (the rows of a renumbered list are in any order). The arrays
-    come unpacked: taken from the record inside a parallel loop, its writes were lost."""
+def gather_sphere(j, radius, fc, tc, rows, cols, colpairs, terms, active):
+    """Add sphere j's pair terms to fc[j], tc[j] in the order the serial loop adds them: the
+    pairs (i, j), i < j, in list order, then its own row's sum. The arrays come unpacked: taken
+    from the record inside a parallel loop, numba lost their writes."""
     rg = radius[j]
-    own = False
     for qg in range(cols[j], cols[j + 1]):
         mg = colpairs[qg]
-        if not own and pairs[mg, 0] > j:
-            _row_sum(j, rows, terms, active, fc, tc, rg)
-            own = True
         if active[mg]:
             fc[j, 0] -= terms[mg, 0]
             fc[j, 1] -= terms[mg, 1]
@@ -194,17 +190,16 @@ def gather_sphere(j, radius, fc, tc, pairs, rows, cols, colpairs, terms, active)
             tc[j, 0] -= rg * terms[mg, 3]
             tc[j, 1] -= rg * terms[mg, 4]
             tc[j, 2] -= rg * terms[mg, 5]
-    if not own:
-        _row_sum(j, rows, terms, active, fc, tc, rg)
+    _row_sum(j, rows, terms, active, fc, tc, rg)
 
 
 @njit(cache=True, parallel=True, **NO_REFCOUNT)
-def _gather_pairs(num, pairs, rows, cols, colpairs, terms, active):
+def _gather_pairs(num, rows, cols, colpairs, terms, active):
     """Every sphere's pair terms into num.fc, num.tc (``gather_sphere``), spheres in parallel:
     the serial loop's forces to the bit, whatever the thread count."""
     radius, fc, tc = num.radius, num.fc, num.tc
     for j in prange(radius.shape[0]):
-        gather_sphere(j, radius, fc, tc, pairs, rows, cols, colpairs, terms, active)
+        gather_sphere(j, radius, fc, tc, rows, cols, colpairs, terms, active)
 
 
 @njit(cache=True)
