@@ -14,6 +14,7 @@ Medians over the timed steps, after two warm-up steps (kernel compilation). Sche
 step are measured in the same process, interleaved, so their ratios come from one run.
 
     python benchmarks/forcing.py [--steps 5] [--threads 2] [--skip-small] [--skip-large]
+                                 [--schemes volume_fraction,ghost_cell]
 """
 
 from __future__ import annotations
@@ -95,31 +96,31 @@ def time_steps(sims: dict, steps: int) -> dict:
     return {k: statistics.median(v) for k, v in times.items()}
 
 
-def per_particle(cpd: int, steps: int, threads: int) -> None:
+def per_particle(cpd: int, steps: int, threads: int, schemes=SCHEMES) -> None:
     d_p = 1.0
     cells = 8 * cpd
     lat = {"kind": "lattice", "n": [2, 2, 2], "radius": d_p / 2, "density": 1.05 * 998}
     sims = {"bare": build(scene(cells, 8 * d_p, None, None), threads)}
-    for k in SCHEMES:
+    for k in schemes:
         sims[k] = build(scene(cells, 8 * d_p, lat, k), threads)
     med = time_steps(sims, steps)
     bare = med["bare"]
     print(f"\n{cpd} cells per diameter, {cells}^3 grid, 8 spheres, {threads} thread(s): "
           f"bare fluid step {bare * 1e3:.1f} ms")
-    for k in SCHEMES:
+    for k in schemes:
         _, timer = sims[k]
         own = sum(timer.t.values()) / steps
         print(f"  {k:16s} step {med[k] * 1e3:8.1f} ms, forcing {own / 8 * 1e3:7.2f} ms per particle "
               f"per step (timed inside the coupling; step difference {(med[k] - bare) / 8 * 1e3:.2f})")
 
 
-def many(steps: int, threads: int) -> None:
+def many(steps: int, threads: int, schemes=SCHEMES) -> None:
     cpd, cells = 10, 120
     radius = 0.5e-6  # 1 um spheres (the seed's a is the diameter)
     length = cells * 2 * radius / cpd
     grp = {"kind": "random", "count": 400, "radius": radius, "density": 1.05 * 998, "seed": 1}
     sims = {"bare": build(scene(cells, length, None, None), threads)}
-    for k in SCHEMES:
+    for k in schemes:
         sims[k] = build(scene(cells, length, grp, k), threads)
     phi = 400 * 4 / 3 * np.pi * radius**3 / length**3
     med = time_steps(sims, steps)
@@ -127,7 +128,7 @@ def many(steps: int, threads: int) -> None:
     print(f"\n400 free spheres, diameter 1 um, {cpd} cells per diameter, {cells}^3 grid, phi = {phi:.3f}, "
           f"{threads} thread(s): bare fluid step {bare * 1e3:.0f} ms "
           f"({bare / cells**3 * 1e9:.1f} ns/cell)")
-    for k in SCHEMES:
+    for k in schemes:
         sim, timer = sims[k]
         total = sum(timer.t.values()) / steps
         parts = ", ".join(f"{n} {v / steps * 1e3:.0f} ms" for n, v in timer.t.items())
@@ -142,15 +143,19 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--skip-small", action="store_true")
     ap.add_argument("--skip-large", action="store_true")
+    ap.add_argument("--schemes", default=",".join(SCHEMES))
     a = ap.parse_args()
+    schemes = tuple(a.schemes.split(","))
+    if not set(schemes) <= set(SCHEMES):
+        ap.error(f"--schemes: each of {', '.join(SCHEMES)}")
     line, bw = bandwidth_line([a.threads])
     # the bare step's bandwidth floor: 600 bytes per cell (benchmarks/fluid_step.py)
     print(f"{line}; the bare step's floor {floor_ns(600, bw[a.threads]):.1f} ns per cell")
     if not a.skip_small:
         for cpd in (10, 16):
-            per_particle(cpd, a.steps, a.threads)
+            per_particle(cpd, a.steps, a.threads, schemes)
     if not a.skip_large:
-        many(a.steps, a.threads)
+        many(a.steps, a.threads, schemes)
 
 
 if __name__ == "__main__":

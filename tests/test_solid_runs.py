@@ -150,13 +150,14 @@ def test_inside_momentum_and_relaxation_match_the_dense_sums(case):
     assert np.allclose(ang[0], want_ang, rtol=1e-12, atol=1e-14)
 
     # relaxation U <- U + beta (u_s - U), beta = 1 - (1 - alpha)^ratio, and its impulse
+    # (the exponent as the fifth power of a unit rate, as in the last RK3 stage)
     ratio = 0.37
-    logs = np.empty(sr.nodes)
-    solid.open_logs(sr.frac, logs)
+    rates = np.empty(sr.nodes)
+    solid.open_rates(sr.frac, ratio / 5, rates)
     before = [f.copy() for f in fields]
     force, torque = np.zeros((1, 3)), np.zeros((1, 3))
     solid.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity, st.position,
-                     origin, h, sr.rstart, sr.runs, logs, ratio, dV, force, torque)
+                     origin, h, sr.rstart, sr.runs, rates, 5, dV, force, torque)
     want_f, want_t = np.zeros(3), np.zeros(3)
     for c in range(3):
         R = rel(c)
@@ -174,3 +175,94 @@ def test_inside_momentum_and_relaxation_match_the_dense_sums(case):
         want_t += np.cross(r3[interior], e).T @ (df[interior] * dV)
     assert np.allclose(force[0], want_f, rtol=1e-11, atol=1e-13)
     assert np.allclose(torque[0], want_t, rtol=1e-11, atol=1e-13)
+
+
+def test_stage_powers_of_the_unit_rate_keep_expm1_precision():
+    """expm1(n x) from expm1(x) by E(a + b) = E(a) + E(b) + E(a) E(b): relative error at round-off
+    level for the RK3 powers 8, 2, 5 (and others), from x = -40 down to 1e-14, where 1 - q^n
+    computed from q = exp(x) would lose all digits (reference: math.expm1)."""
+    import math
+
+    for n in (1, 2, 5, 8, 15, 16):
+        for x in (-40.0, -3.1, -0.7, -1e-3, -2.3e-8, -1e-14):
+            got = solid._expm1_times(math.expm1(x), n)
+            want = math.expm1(n * x)
+            assert abs(got - want) <= 1e-14 * abs(want) * n, (n, x, got, want)
+    assert solid._expm1_times(-1.0, 8) == -1.0  # a solid node: beta = 1 exactly
+    assert solid._expm1_times(0.0, 5) == 0.0
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_counted_runs_are_the_filled_ones(case):
+    """The count pass finds each row's span from its roots and counts runs and nodes without
+    visiting them; the fill pass walks the nodes. Every run must start where the last ended,
+    and each particle's component must end at the counted offset (an empty buffer is not
+    zeroed, so a mismatch would leave garbage)."""
+    g, pos, radius = CASES[case]
+    sr, _ = _runs(g, _state(pos, radius))
+    for task in range(3):
+        rows = sr.runs[sr.rstart[task]:sr.rstart[task + 1]]
+        assert np.all(rows[:, solid.LEN] > 0)
+        starts = sr.nstart[task] + np.concatenate(([0], np.cumsum(rows[:, solid.LEN])[:-1]))
+        assert np.array_equal(rows[:, solid.NODE], starts), (case, task)
+        assert starts[-1] + rows[-1, solid.LEN] == sr.nstart[task + 1]
+
+
+def test_row_span_is_the_scan_of_its_nodes():
+    """The first and last node of a row within reach of the sphere, from the roots and a
+    correction, against the scan it replaces, on random rows (including rows that only touch
+    the reach and rows clipped by the box)."""
+    rng = np.random.default_rng(7)
+    for _ in range(5000):
+        hz = rng.uniform(0.05, 0.2)
+        near2 = rng.uniform(0.1, 1.0)
+        rho2 = near2 * rng.uniform(0.0, 1.05)
+        oz = -rng.uniform(0.0, 2.0)
+        lo, hi = int(rng.integers(0, 4)), int(rng.integers(8, 30))
+        ks = [k for k in range(lo, hi + 1) if rho2 + (oz + k * hz) ** 2 <= near2]
+        want = (ks[0], ks[-1]) if ks else (-1, -1)
+        assert solid._span(rho2, oz, hz, near2, lo, hi) == want
+
+
+def test_workspace_hands_out_kept_buffers():
+    """A smaller or equal request reuses the kept buffer (no fresh pages); a larger one grows it;
+    another dtype gets its own."""
+    from ibmflow.workspace import Workspace
+
+    work = Workspace()
+    a = work.take("x", (10, 3))
+    b = work.take("x", 25)
+    assert np.shares_memory(a, b) and b.shape == (25,)
+    c = work.take("x", 1000)
+    assert not np.shares_memory(a, c) and c.shape == (1000,)
+    d = work.take("x", (2, 2), np.int64)
+    assert d.dtype == np.int64 and not np.shares_memory(c, d)
+
+
+def test_prefetch_changes_no_result():
+    """The cache hint compiles for 1-D arrays of any dtype and leaves every value as it was; a
+    2-D array is refused at typing."""
+    import numba as nb
+
+    from ibmflow.prefetch import prefetch
+
+    @nb.njit
+    def total(a, ahead):
+        s = a.dtype.type(0)
+        for i in range(a.size):
+            if i + ahead < a.size:
+                prefetch(a, i + ahead)
+            s += a[i]
+        return s
+
+    x = np.random.default_rng(1).normal(size=1000)
+    assert total(x, 4) == total(x, 0) == total(x, 10**6)  # the same sum, in the same order
+    assert abs(total(x, 0) - x.sum()) < 1e-9
+    assert total(np.arange(10, dtype=np.int64), 2) == 45
+
+    @nb.njit
+    def two_d(a):
+        prefetch(a, 0)
+
+    with pytest.raises(nb.core.errors.TypingError):
+        two_d(np.zeros((2, 2)))

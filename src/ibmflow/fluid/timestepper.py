@@ -23,6 +23,7 @@ from ibmflow.grid import Grid
 
 RK3_GAMMA = (8.0 / 15.0, 5.0 / 12.0, 3.0 / 4.0)
 RK3_ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
+RK3_STAGE_UNITS = (8, 2, 5)  # (gamma + zeta) of each stage in fifteenths of dt
 # Stability bounds of any 3-stage third-order RK: real axis |z| <= 2.5127, imaginary |z| <= sqrt(3).
 RK3_REAL_BOUND = 2.5127453266183286
 RK3_IMAG_BOUND = 3.0**0.5

@@ -53,6 +53,7 @@ class ParticleCoupling:
         self._groups = None
         self._grouped_at = None
         self.solid = None  # the covered nodes and their fractions (ibmflow.forcing.solid)
+        self._work = solid.Workspace()
         # the scheme forces the predicted velocity (before the projection), or the projected one
         self.before_projection = scheme.stage == "pre_projection"
         # forcing before the projection sees the last pressure gradient (``FluidSolver.predict``)
@@ -93,7 +94,7 @@ class ParticleCoupling:
         if self.moving or self._grouped_at is None:  # fixed particles: geometry once
             sp = np.array(g.spacing)
             self.origin = geo.box_origins(st.position, sp, self.B)
-            self.solid = solid.SolidRuns(st, self.origin, g, self.B)
+            self.solid = solid.SolidRuns(st, self.origin, g, self.B, self._work)
             self.scheme.update_geometry(st, self.origin, self.solid, self.B)
             self._regroup()
         self._stage_force[:] = 0.0

@@ -20,7 +20,10 @@ import numpy as np
 from numba import prange
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, node_offset, rigid_velocity, wrap_index
-from ibmflow.forcing.solid import GI, GJ, GK, LEN, RI, RJ, RK, flat
+from ibmflow.forcing.solid import (GI, GJ, GK, LEN, RI, RJ, RK, _first, _moment, _prefetch_run,
+                                   flat, run_offsets)
+from ibmflow.prefetch import AHEAD, prefetch
+from ibmflow.workspace import Workspace
 
 
 @nb.njit(cache=True, nogil=True)
@@ -28,138 +31,186 @@ def _upper(c, a, cells, periodic):
     return cells[a] - (1 if (c == a and not periodic[a]) else 0)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _offsets(p, c, run, t, origin, position, spacing, x):
+    """x = a run's node t relative to the particle's centre."""
+    x[0] = (origin[p, c, 0] + run[RI] + node_offset(c, 0)) * spacing[0] - position[p, 0]
+    x[1] = (origin[p, c, 1] + run[RJ] + node_offset(c, 1)) * spacing[1] - position[p, 1]
+    x[2] = (origin[p, c, 2] + run[RK] + t + node_offset(c, 2)) * spacing[2] - position[p, 2]
+
+
 @nb.njit(cache=True, nogil=True, parallel=True)
-def build_nodes(position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-                count_only, start, gstart, node, comp, rel, ghost, rib, sten, sw, sin):
-    """Classify the covered nodes inside each sphere (``ibmflow.forcing.solid`` runs), particles
-    in parallel; with count_only return the numbers of forced and of ghost nodes per particle,
-    else fill the arrays from each particle's offsets ``start`` and ``gstart``. Indices are flat
-    (C order) into a ghosted field of ``shape``; ghost[n] is node n's row in the ghost arrays
-    (rib the boundary point relative to the centre, the mirror point's trilinear stencil), -1
-    for an interior node."""
-    counts = np.zeros((position.shape[0], 2), dtype=np.int64)
+def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
+                 count_only, gstart, inside, gnode, rel, sten, st, smask):
+    """Per run, the interval of its nodes inside the sphere (``inside[q]``: first, one past the
+    last); the ghost nodes among them, particles in parallel. With count_only the number of
+    ghost nodes per particle and component is returned, else the ghost arrays are filled from
+    ``gstart[3 p + c]`` (flat node index, position relative to the centre, the mirror point's
+    trilinear stencil: 8 flat indices, the fractions t per axis, a bit per stencil node that lies
+    inside the body or outside the domain)."""
+    counts = np.zeros(3 * position.shape[0], dtype=np.int64)
     for p in prange(position.shape[0]):
-        n, g = _particle_nodes(p, position, radius, origin, spacing, periodic, cells, shape,
-                               rstart, runs, count_only, start[p] if not count_only else 0,
-                               gstart[p] if not count_only else 0, node, comp, rel, ghost, rib,
-                               sten, sw, sin)
-        counts[p, 0] = n
-        counts[p, 1] = g
+        for c in range(3):
+            counts[3 * p + c] = _ghosts(p, c, position, radius, origin, spacing, periodic, cells,
+                                        shape, rstart, runs, count_only,
+                                        0 if count_only else gstart[3 * p + c], inside, gnode,
+                                        rel, sten, st, smask)
     return counts
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _is_ghost(x, r, spacing):
+    """Whether a node at x inside the sphere has a neighbour outside it: along each axis only
+    the neighbour farther from the centre can be (rounding keeps that order), so 3 tests of 6."""
+    for a in range(3):
+        sgn = -1.0 if x[a] < 0.0 else 1.0
+        dn = 0.0
+        for e in range(3):
+            xe = x[e] + (sgn * spacing[a] if e == a else 0.0)
+            dn += xe * xe
+        if dn >= r * r:
+            return True
+    return False
+
+
 @nb.njit(cache=True, nogil=True)
-def _particle_nodes(p, position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-                    count_only, n, g, node, comp, rel, ghost, rib, sten, sw, sin):
-    n0, g0 = n, g
+def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
+            count_only, g, inside, gnode, rel, sten, st, smask):
+    """Counting, each run's inside interval is found and kept; filling visits only that."""
+    g0 = g
     x = np.empty(3)
     s0 = np.empty(3, dtype=np.int64)
-    t = np.empty(3)
-    ia = np.empty(3, dtype=np.int64)
+    ia = np.empty((3, 2), dtype=np.int64)
+    sq = np.empty((3, 2))
     r = radius[p]
-    for c in range(3):
-        for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
-            run = runs[q]
-            x[0] = (origin[p, c, 0] + run[RI] + node_offset(c, 0)) * spacing[0] - position[p, 0]
-            x[1] = (origin[p, c, 1] + run[RJ] + node_offset(c, 1)) * spacing[1] - position[p, 1]
-            first = (run[GI] * shape[1] + run[GJ]) * shape[2] + run[GK]
-            for tt in range(run[LEN]):
-                x[2] = (origin[p, c, 2] + run[RK] + tt + node_offset(c, 2)) * spacing[2] \
-                    - position[p, 2]
-                d = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
-                if d >= r:
-                    continue
-                is_ghost = False
+    # a node closer than r - h to the centre has all six neighbours inside: not a ghost
+    shell = r - max(spacing[0], max(spacing[1], spacing[2])) * (1.0 + 1e-9)
+    for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
+        run = runs[q]
+        first = (run[GI] * shape[1] + run[GJ]) * shape[2] + run[GK]
+        lo, hi = (0, run[LEN]) if count_only else (inside[q, 0], inside[q, 1])
+        nlo, nhi = -1, -1
+        for tt in range(lo, hi):
+            _offsets(p, c, run, tt, origin, position, spacing, x)
+            d = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+            if d >= r:
+                continue
+            if nlo < 0:
+                nlo = tt
+            nhi = tt + 1
+            if d < shell or d == 0.0 or not _is_ghost(x, r, spacing):
+                continue
+            if not count_only:
+                gnode[g] = first + tt
                 for a in range(3):
-                    for sgn in (-1.0, 1.0):
-                        dn = 0.0
-                        for e in range(3):
-                            xe = x[e] + (sgn * spacing[a] if e == a else 0.0)
-                            dn += xe * xe
-                        if dn >= r * r:
-                            is_ghost = True
-                is_ghost = is_ghost and d != 0.0
-                if not count_only:
-                    node[n] = first + tt
-                    for a in range(3):
-                        rel[n, a] = x[a]
-                    comp[n] = c
-                    ghost[n] = g if is_ghost else -1
-                    if is_ghost:
-                        depth = r - d
-                        for a in range(3):
-                            rib[g, a] = x[a] * r / d
-                        # mirror point, absolute (unwrapped) coordinates
-                        for a in range(3):
-                            xm = position[p, a] + x[a] * (r + depth) / d
-                            s = xm / spacing[a] - node_offset(c, a)
-                            s0[a] = int(np.floor(s))
-                            t[a] = s - s0[a]
-                        m = 0
-                        for di in range(2):
-                            for dj in range(2):
-                                for dk in range(2):
-                                    o = (di, dj, dk)
-                                    wgt = 1.0
-                                    dd = 0.0
-                                    valid = True
-                                    for a in range(3):
-                                        Ua = s0[a] + o[a]
-                                        wgt *= t[a] if o[a] == 1 else 1.0 - t[a]
-                                        xa = (Ua + node_offset(c, a)) * spacing[a] - position[p, a]
-                                        dd += xa * xa
-                                        ia[a] = wrap_index(Ua, cells[a], periodic[a],
-                                                           _upper(c, a, cells, periodic))
-                                        if ia[a] < 0:
-                                            valid = False
-                                            ia[a] = 1
-                                    sten[g, m] = (ia[0] * shape[1] + ia[1]) * shape[2] + ia[2]
-                                    sw[g, m] = wgt
-                                    # inside the body or outside the domain: boundary value
-                                    sin[g, m] = (np.sqrt(dd) < r) or not valid
-                                    m += 1
-                n += 1
-                if is_ghost:
-                    g += 1
-    return n - n0, g - g0
+                    rel[g, a] = x[a]
+                # mirror point M = 2 IB - G (absolute, unwrapped); its stencil per axis
+                for a in range(3):
+                    xm = position[p, a] + x[a] * (r + (r - d)) / d
+                    sa = xm / spacing[a] - node_offset(c, a)
+                    s0[a] = int(np.floor(sa))
+                    st[g, a] = sa - s0[a]
+                    for o in range(2):
+                        Ua = s0[a] + o
+                        xa = (Ua + node_offset(c, a)) * spacing[a] - position[p, a]
+                        sq[a, o] = xa * xa
+                        ia[a, o] = wrap_index(Ua, cells[a], periodic[a],
+                                              _upper(c, a, cells, periodic))
+                m = 0
+                mask = 0
+                for di in range(2):
+                    for dj in range(2):
+                        for dk in range(2):
+                            dd = 0.0
+                            dd += sq[0, di]
+                            dd += sq[1, dj]
+                            dd += sq[2, dk]
+                            I, J, K = ia[0, di], ia[1, dj], ia[2, dk]
+                            valid = I >= 0 and J >= 0 and K >= 0
+                            sten[g, m] = ((max(I, 1) * shape[1] + max(J, 1)) * shape[2]
+                                          + max(K, 1))
+                            # inside the body or outside the domain: the boundary value
+                            if np.sqrt(dd) < r or not valid:
+                                mask |= 1 << m
+                            m += 1
+                smask[g] = mask
+            g += 1
+        if count_only:
+            inside[q, 0], inside[q, 1] = (nlo, nhi) if nlo >= 0 else (0, 0)
+    return g - g0
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def ghost_targets(u, v, w, start, comp, rel, ghost, rib, sten, sw, sin, velocity, omega, target):
-    """The value every forced node takes, from the field before any is set: the rigid velocity
-    inside, 2 u_IB - u_M at ghost nodes (seed eq. 52); particles in parallel (reads only)."""
-    for p in prange(start.shape[0] - 1):
-        for n in range(start[p], start[p + 1]):
-            c = comp[n]
+def ghost_targets(u, v, w, gstart, rel, sten, st, smask, velocity, omega, radius, target):
+    """The value every ghost node takes, from the field before any is set: 2 u_IB - u_M (seed
+    eq. 52), u_IB the rigid velocity at the node's projection on the surface; particles in
+    parallel (reads only)."""
+    for p in prange(radius.shape[0]):
+        r = radius[p]
+        for c in range(3):
             f = u if c == 0 else (v if c == 1 else w)
-            gi = ghost[n]
-            if gi < 0:
-                target[n] = rigid_velocity(c, p, velocity, omega, rel[n, 0], rel[n, 1], rel[n, 2])
-            else:
-                ub = rigid_velocity(c, p, velocity, omega, rib[gi, 0], rib[gi, 1], rib[gi, 2])
+            end = gstart[3 * p + c + 1]
+            for g in range(gstart[3 * p + c], end):
+                if g + AHEAD < end:  # the mirror stencil's four rows of a ghost ahead
+                    for m in range(0, 8, 2):
+                        prefetch(f, sten[g + AHEAD, m])
+                d = np.sqrt(rel[g, 0] ** 2 + rel[g, 1] ** 2 + rel[g, 2] ** 2)
+                ub = rigid_velocity(c, p, velocity, omega, rel[g, 0] * r / d, rel[g, 1] * r / d,
+                                    rel[g, 2] * r / d)
                 phim = 0.0
-                for m in range(8):
-                    val = ub if sin[gi, m] else f[sten[gi, m]]
-                    phim += sw[gi, m] * val
-                target[n] = 2.0 * ub - phim
+                m = 0
+                for di in range(2):
+                    for dj in range(2):
+                        for dk in range(2):
+                            wgt = (st[g, 0] if di == 1 else 1.0 - st[g, 0]) * \
+                                (st[g, 1] if dj == 1 else 1.0 - st[g, 1]) * \
+                                (st[g, 2] if dk == 1 else 1.0 - st[g, 2])
+                            val = ub if (smask[g] >> m) & 1 else f[sten[g, m]]
+                            phim += wgt * val
+                            m += 1
+                target[g] = 2.0 * ub - phim
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def impose(u, v, w, members, start, node, comp, rel, target, dV, force, torque):
-    """Set the forced nodes of ``members`` (no two share a node); the impulse given to the
-    fluid per particle."""
+def impose(u, v, w, shape, members, velocity, omega, position, origin, spacing, rstart, runs,
+           inside, gstart, gnode, rel, target, dV, force, torque):
+    """Set the nodes inside the spheres of ``members`` (no two share a node): the rigid velocity
+    along each run's inside interval, then the ghost nodes' targets over it; the impulse given
+    to the fluid per particle."""
+    hz = spacing[2]
     for mm in prange(members.shape[0]):
         p = members[mm]
         fs = np.zeros(3)
         ts = np.zeros(3)
-        for n in range(start[p], start[p + 1]):
-            c = comp[n]
+        for c in range(3):
             f = u if c == 0 else (v if c == 1 else w)
-            i = node[n]
-            val = (target[n] - f[i]) * dV
-            f[i] = target[n]
-            fs[c] += val
-            add_moment(ts, c, rel[n, 0], rel[n, 1], rel[n, 2], val)
+            end = rstart[3 * p + c + 1]
+            for q in range(rstart[3 * p + c], end):
+                _prefetch_run(f, target, runs, q, end, shape)
+                lo, hi = inside[q, 0], inside[q, 1]
+                if lo == hi:
+                    continue
+                run = runs[q]
+                rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
+                a0 = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
+                b0 = omega[p, 1] if c == 0 else (-omega[p, 0] if c == 1 else 0.0)
+                b = _first(run, shape)
+                s0 = 0.0
+                s1 = 0.0
+                for tt in range(lo, hi):
+                    rz = rz0 + tt * hz
+                    df = a0 + b0 * rz - f[b + tt]
+                    f[b + tt] += df
+                    s0 += df
+                    s1 += rz * df
+                fs[c] += s0 * dV
+                _moment(ts, c, rx, ry, s0 * dV, s1 * dV)
+            for g in range(gstart[3 * p + c], gstart[3 * p + c + 1]):
+                i = gnode[g]
+                val = (target[g] - f[i]) * dV
+                f[i] = target[g]
+                fs[c] += val
+                add_moment(ts, c, rel[g, 0], rel[g, 1], rel[g, 2], val)
         for e in range(3):
             force[p, e] = fs[e]
             torque[p, e] = ts[e]
@@ -176,41 +227,46 @@ class GhostCell(ForcingScheme):
     class Params(CouplingParams):
         kind: Literal["ghost_cell"] = "ghost_cell"
 
+    def set_fluid(self, nu: float) -> None:
+        super().set_fluid(nu)
+        self.work = Workspace()
+
     def update_geometry(self, state, origin, solid, B) -> None:
         g = self.grid
+        self.solid = solid
         shape = np.array(g.shape, np.int64)
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
                 np.array(g.cells), shape, solid.rstart, solid.runs)
-        z1i = np.zeros(0, np.int64)
-        z3, z8i, z8, z8b = (np.zeros((0, 3)), np.zeros((0, 8), np.int64), np.zeros((0, 8)),
-                            np.zeros((0, 8), np.bool_))
-        counts = build_nodes(*args, True, z1i, z1i, z1i, z1i, z3, z1i, z3, z8i, z8, z8b)
-        self.start = np.concatenate(([0], np.cumsum(counts[:, 0]))).astype(np.int64)
-        gstart = np.concatenate(([0], np.cumsum(counts[:, 1]))).astype(np.int64)
-        n, ng = int(self.start[-1]), int(gstart[-1])
-        self.node = np.empty(n, np.int64)
-        self.comp = np.empty(n, np.int64)
-        self.rel = np.empty((n, 3))
-        self.ghost = np.empty(n, np.int64)
-        self.target = np.empty(n)
-        self.rib = np.empty((ng, 3))
-        self.sten = np.empty((ng, 8), np.int64)
-        self.sw = np.empty((ng, 8))
-        self.sin = np.empty((ng, 8), np.bool_)
-        build_nodes(*args, False, self.start, gstart, self.node, self.comp, self.rel, self.ghost,
-                    self.rib, self.sten, self.sw, self.sin)
+        take = self.work.take
+        self.inside = take("inside", (solid.runs.shape[0], 2), np.int64)
+        z1i, z3, z8i, z1b = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 8), np.int64),
+                             np.zeros(0, np.uint8))
+        counts = build_ghosts(*args, True, z1i, self.inside, z1i, z3, z8i, z3, z1b)
+        self.gstart = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+        ng = int(self.gstart[-1])
+        self.gnode = take("gnode", ng, np.int64)
+        self.rel = take("rel", (ng, 3))
+        self.target = take("target", ng)
+        self.sten = take("sten", (ng, 8), np.int64)
+        self.st = take("st", (ng, 3))
+        self.smask = take("smask", ng, np.uint8)
+        build_ghosts(*args, False, self.gstart, self.inside, self.gnode, self.rel, self.sten,
+                     self.st, self.smask)
 
     def apply(self, fields, state, adt, groups):
+        g, sr = self.grid, self.solid
         n = len(state)
         force = np.zeros((n, 3))
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
-        views, _ = flat(fields)
-        ghost_targets(*views, self.start, self.comp, self.rel, self.ghost, self.rib, self.sten,
-                      self.sw, self.sin, state.velocity, state.angular_velocity, self.target)
+        views, shape = flat(fields)
+        ghost_targets(*views, self.gstart, self.rel, self.sten, self.st, self.smask,
+                      state.velocity, state.angular_velocity, state.radius, self.target)
         for members in groups:
-            impose(*views, members, self.start, self.node, self.comp, self.rel, self.target,
-                   self.grid.cell_volume, fp, tp)
+            impose(*views, shape, members, state.velocity, state.angular_velocity,
+                   state.position, sr.origin, np.array(g.spacing), sr.rstart, sr.runs,
+                   self.inside, self.gstart, self.gnode, self.rel, self.target,
+                   g.cell_volume, fp, tp)
             force[members] = fp[members]
             torque[members] = tp[members]
         return self.rho_f * force / adt, self.rho_f * torque / adt

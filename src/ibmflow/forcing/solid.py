@@ -19,6 +19,8 @@ import numpy as np
 from numba import prange
 
 from ibmflow.forcing.geometry import node_offset, rigid_velocity, wrap_index
+from ibmflow.prefetch import AHEAD, prefetch
+from ibmflow.workspace import Workspace
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
@@ -63,14 +65,40 @@ def _fraction(x, y, z, r, reach, i, j, k, kp, plane, ox, oy, oz, hx, hy, hz):
     tot = 0.0
     for di in range(2):
         for dj in range(2):
-            for dk in range(2):
+            for dk in range(2):  # without branches: the corners' signs are mixed here
                 f = plane[di, dj, dk]
-                if f < 0.0:
-                    neg -= f
-                    tot -= f
-                else:
-                    tot += f
+                neg -= min(f, 0.0)
+                tot += abs(f)
     return (neg / tot if tot > 0.0 else 1.0), k + 1
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _near(rho2, oz, k, hz, near2):
+    z = oz + k * hz
+    return rho2 + z * z <= near2
+
+
+@nb.njit(cache=True, nogil=True)
+def _span(rho2, oz, hz, near2, lo, hi):
+    """First and last k in [lo, hi] with rho2 + (oz + k hz)^2 <= near2 (-1, -1 if none): from
+    the roots, then corrected node by node against that test, so it is the scan's answer."""
+    t = near2 - rho2
+    if t < 0.0:
+        return -1, -1
+    s = np.sqrt(t)
+    kf = max(lo, int(np.ceil((-s - oz) / hz)))
+    while kf > lo and _near(rho2, oz, kf - 1, hz, near2):
+        kf -= 1
+    while kf <= hi and not _near(rho2, oz, kf, hz, near2):
+        kf += 1
+    if kf > hi:
+        return -1, -1
+    kl = max(kf, min(hi, int(np.floor((s - oz) / hz))))
+    while kl < hi and _near(rho2, oz, kl + 1, hz, near2):
+        kl += 1
+    while not _near(rho2, oz, kl, hz, near2):
+        kl -= 1
+    return kf, kl
 
 
 @nb.njit(cache=True, nogil=True)
@@ -108,14 +136,20 @@ def _task(p, c, position, radius, origin, spacing, periodic, cells, B, fill, r0,
             s = np.sqrt(s2)
             lo = max(0, int(np.floor((-s - oz) / hz)) - 1)
             hi = min(B - 1, int(np.ceil((s - oz) / hz)) + 1)
-            first, last = -1, -1
-            for k in range(lo, hi + 1):
-                z = oz + k * hz
-                if rho2 + z * z <= near2:
-                    if first < 0:
-                        first = k
-                    last = k
+            first, last = _span(rho2, oz, hz, near2, lo, hi)
             if first < 0:
+                continue
+            if not fill:  # the row's nodes and runs, without visiting them
+                U = origin[p, c, 2] + first
+                L = last - first + 1
+                if pz:
+                    nn += L
+                    nr += 1 + (wrap_index(U, nz, pz, top) - 1 + L - 1) // nz  # seam crossings
+                else:
+                    m = min(U + L - 1, top) - max(U, 1) + 1
+                    if m > 0:
+                        nn += m
+                        nr += 1
                 continue
             kp = -2  # the lattice plane held in plane[:, :, 1]
             K = wrap_index(origin[p, c, 2] + first, nz, pz, top)
@@ -173,9 +207,11 @@ def fill_runs(position, radius, origin, spacing, periodic, cells, B, rstart, nst
 class SolidRuns:
     """The covered nodes of every particle at the current positions: ``runs`` (one row per run,
     columns RI..NODE), ``rstart[3 p + c]`` the first run of particle p's component c, ``frac`` the
-    solid volume fraction per node."""
+    solid volume fraction per node. With a ``Workspace``, runs and fractions live in its buffers
+    (valid until the next geometry)."""
 
-    def __init__(self, state, origin, grid, B):
+    def __init__(self, state, origin, grid, B, work: Workspace | None = None):
+        work = work or Workspace()
         n = len(state)
         args = (state.position, state.radius, origin, np.array(grid.spacing),
                 np.array(grid.periodic), np.array(grid.cells), B)
@@ -184,8 +220,8 @@ class SolidRuns:
         count_runs(*args, nruns, nnodes)
         self.rstart = np.concatenate(([0], np.cumsum(nruns))).astype(np.int64)
         self.nstart = np.concatenate(([0], np.cumsum(nnodes))).astype(np.int64)
-        self.runs = np.zeros((int(self.rstart[-1]), RUN_COLUMNS), np.int64)
-        self.frac = np.zeros(int(self.nstart[-1]))
+        self.runs = work.take("runs", (int(self.rstart[-1]), RUN_COLUMNS), np.int64)
+        self.frac = work.take("frac", int(self.nstart[-1]))
         fill_runs(*args, self.rstart, self.nstart, self.runs, self.frac)
         self.origin = origin
 
@@ -207,6 +243,18 @@ def run_offsets(p, c, run, origin, position, spacing):
 def _first(run, shape):
     """Flat (C order) index of a run's first node in a ghosted field of ``shape``."""
     return (run[GI] * shape[1] + run[GJ]) * shape[2] + run[GK]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _prefetch_run(f, aux, runs, q, end, shape):
+    """Prefetch the field nodes of run q + AHEAD (when it is one of [.., end)) and its first
+    entry of the per-node array ``aux``."""
+    qa = q + AHEAD
+    if qa < end:
+        b = (runs[qa, GI] * shape[1] + runs[qa, GJ]) * shape[2] + runs[qa, GK]
+        prefetch(f, b)
+        prefetch(f, b + runs[qa, LEN] - 1)
+        prefetch(aux, runs[qa, NODE])
 
 
 def flat(fields):
@@ -241,7 +289,9 @@ def inside_momentum(u, v, w, shape, position, origin, spacing, rstart, runs, fra
         ang = np.zeros(3)
         for c in range(3):
             f = u if c == 0 else (v if c == 1 else w)
-            for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
+            end = rstart[3 * p + c + 1]
+            for q in range(rstart[3 * p + c], end):
+                _prefetch_run(f, frac, runs, q, end, shape)
                 run = runs[q]
                 rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
                 b = _first(run, shape)
@@ -260,19 +310,35 @@ def inside_momentum(u, v, w, shape, position, origin, spacing, rstart, runs, fra
 
 
 @nb.njit(**_JIT)
-def open_logs(frac, out):
-    """out = log(1 - alpha) per node (-inf where solid)."""
+def open_rates(frac, ratio, out):
+    """out = (1 - alpha)^ratio - 1 per node (-1 where solid, 0 where open), as expm1 of
+    ratio log(1 - alpha)."""
     for n in prange(frac.shape[0]):
         a = frac[n]
-        out[n] = -np.inf if a == 1.0 else (0.0 if a == 0.0 else math.log1p(-a))
+        out[n] = -1.0 if a == 1.0 else (0.0 if a == 0.0 else math.expm1(ratio * math.log1p(-a)))
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _expm1_times(e, n):
+    """expm1(n x) from e = expm1(x), by E(a + b) = E(a) + E(b) + E(a) E(b) (binary powers; the
+    relative precision of expm1 kept for small x)."""
+    out = 0.0
+    base = e
+    while n > 0:
+        if n & 1:
+            out = out + base + out * base
+        base = base * (base + 2.0)
+        n >>= 1
+    return out
 
 
 @nb.njit(**_JIT)
 def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spacing, rstart, runs,
-               log_open, ratio, dV, force, torque):
+               rate, power, dV, force, torque):
     """U <- U + beta (u_s - U) on the covered nodes of ``members``, beta = 1 - (1 - alpha)^ratio
-    (seed eq. 68 at a fixed relaxation rate); writes sum beta (u_s - U) dV and its moment (per
-    unit density, times dt). Along a run u_s = a + b rz (seed eq. 60)."""
+    (seed eq. 68 at a fixed relaxation rate), with (1 - alpha)^ratio = 1 + expm1(power x) from
+    ``rate`` = expm1(x) per node; writes sum beta (u_s - U) dV and its moment (per unit density,
+    times dt). Along a run u_s = a + b rz (seed eq. 60)."""
     hz = spacing[2]
     for m in prange(members.shape[0]):
         p = members[m]
@@ -280,7 +346,9 @@ def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spaci
         ts = np.zeros(3)
         for c in range(3):
             f = u if c == 0 else (v if c == 1 else w)
-            for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
+            end = rstart[3 * p + c + 1]
+            for q in range(rstart[3 * p + c], end):
+                _prefetch_run(f, rate, runs, q, end, shape)
                 run = runs[q]
                 rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
                 a0 = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
@@ -290,10 +358,10 @@ def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spaci
                 s0 = 0.0
                 s1 = 0.0
                 for t in range(run[LEN]):
-                    lo = log_open[n0 + t]
-                    if lo == 0.0:
+                    e = rate[n0 + t]
+                    if e == 0.0:
                         continue
-                    beta = 1.0 if lo == -np.inf else -math.expm1(lo * ratio)
+                    beta = 1.0 if e == -1.0 else -_expm1_times(e, power)
                     rz = rz0 + t * hz
                     df = beta * (a0 + b0 * rz - f[b + t])
                     f[b + t] += df

@@ -26,12 +26,13 @@ from pydantic import Field
 
 from ibmflow.config.base import Time
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.solid import flat, open_logs, relax_runs
+from ibmflow.forcing.solid import flat, open_rates, relax_runs
+from ibmflow.fluid.timestepper import RK3_STAGE_UNITS
+from ibmflow.workspace import Workspace
 
 
 class VolumeFraction(ForcingScheme):
     stage = "post_projection"
-    inside_fluid = False  # seed eqs. 70–71: the impulse is the volume integral of the forcing
     margin = 2
 
     class Params(CouplingParams):
@@ -42,14 +43,28 @@ class VolumeFraction(ForcingScheme):
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
+        self.work = Workspace()
         h = min(self.grid.spacing)
         p = self.params.relaxation_time
         self.tau = h * h / (24.0 * nu) if p == "auto" else float(p)
 
     def update_geometry(self, state, origin, solid, B) -> None:
         self.solid = solid
-        self._log_open = np.empty(solid.nodes)
-        open_logs(solid.frac, self._log_open)  # -inf where alpha = 1
+        self._rate = self.work.take("rate", solid.nodes)
+        self._unit = None
+
+    def begin_stage(self, stage: int, adt: float) -> None:
+        """(1 - alpha)^(adt / tau) per node from one expm1 per node and step: the RK3 stages are
+        8, 2 and 5 fifteenths of dt, so each stage raises the step's unit rate to its power."""
+        units = RK3_STAGE_UNITS[stage]
+        if stage > 0 and self._unit is not None and \
+                abs(adt / units - self._unit) <= 1e-9 * self._unit:
+            self._power = units
+            return
+        # the step's first stage, or stages outside that split: this stage's own rate
+        self._unit = adt / units if stage == 0 else None
+        self._power = units if stage == 0 else 1
+        open_rates(self.solid.frac, (adt / self._power) / self.tau, self._rate)
 
     def apply(self, fields, state, adt, groups):
         g, sr = self.grid, self.solid
@@ -58,7 +73,7 @@ class VolumeFraction(ForcingScheme):
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         args = (state.velocity, state.angular_velocity, state.position, sr.origin,
-                np.array(g.spacing), sr.rstart, sr.runs, self._log_open, adt / self.tau,
+                np.array(g.spacing), sr.rstart, sr.runs, self._rate, self._power,
                 g.cell_volume, fp, tp)
         views, shape = flat(fields)
         for members in groups:  # beta = 1 - (1 - alpha)^(adt / tau) per node
