@@ -23,6 +23,7 @@ from ibmflow.forcing import geometry as geo
 from ibmflow.forcing import solid
 from ibmflow.particles.motion import mobility, newton_euler
 from ibmflow.particles.state import FIXED, ParticleState
+from ibmflow.workspace import Workspace
 
 
 class ParticleCoupling:
@@ -53,7 +54,7 @@ class ParticleCoupling:
         self._groups = None
         self._grouped_at = None
         self.solid = None  # the covered nodes and their fractions (ibmflow.forcing.solid)
-        self._work = solid.Workspace()
+        self._work = Workspace()  # buffers of the per-step geometry
         # the scheme forces the predicted velocity (before the projection), or the projected one
         self.before_projection = scheme.stage == "pre_projection"
         # forcing before the projection sees the last pressure gradient (``FluidSolver.predict``)
