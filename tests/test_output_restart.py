@@ -92,12 +92,15 @@ def test_dry_dem_restart_is_bitwise(tmp_path):
     assert np.any(state["dem/wall_hist"] != 0)
 
 
-def test_coupled_restart_is_bitwise(tmp_path, example):
-    """A sphere sinking slowly in a closed box (volume fraction, 2 cells per diameter): state,
-    time series and particle series of a killed and restarted run match the uninterrupted run."""
+@pytest.mark.parametrize("kind, density", [("volume_fraction", 1.02), ("ghost_cell", 1.001)])
+def test_coupled_restart_is_bitwise(tmp_path, example, kind, density):
+    """A sphere sinking slowly in a closed box (2 cells per diameter): state, time series and
+    particle series of a killed and restarted run match the uninterrupted run (with ghost cell
+    the sphere is slow enough for the pressure correction in most steps, which needs its last
+    position across the restart)."""
     scene = [example("settling_sphere.yaml"), "--set", "domain.cells=[8,8,24]",
-             "--set", "forcing.kind=volume_fraction", "--set", "time.end=null",
-             "--set", "particles.groups.0.items.0.density=1.02", "--set", "reference=null",
+             "--set", f"forcing.kind={kind}", "--set", "time.end=null",
+             "--set", f"particles.groups.0.items.0.density={density}", "--set", "reference=null",
              "--set", "averaging.start=0"]
     state = run_killed_and_restarted(tmp_path, scene, steps=150, every=10, kill_at=20,
                                      particles=True)

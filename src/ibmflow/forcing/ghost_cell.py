@@ -7,8 +7,9 @@ mirror point M = 2 IB - G lies in the fluid; phi_M is interpolated trilinearly f
 surrounding nodes (the 3-D form of the seed's bilinear eqs. 47–51), where a node of that stencil that is
 itself inside the body is replaced by the boundary value (the reduced stencil of seed fig. 2-3),
 and phi_G = 2 phi_IB - phi_M (52). Deeper nodes take the rigid-body velocity. The values are imposed
-on the predicted velocity before the projection (Fadlun et al. 2000), and the impulse follows from
-the momentum balance of the forced fluid (see ibmflow.forcing.base).
+on the predicted velocity before the projection (Fadlun et al. 2000), the ghost values with the
+last pressure gradient added (``pressure_correction``), and the impulse follows from the momentum
+balance of the forced fluid (see ibmflow.forcing.base).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from typing import Literal
 import numba as nb
 import numpy as np
 from numba import prange
+from pydantic import Field
+
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, node_offset, rigid_velocity, wrap_index
 from ibmflow.forcing.solid import (GI, GJ, GK, LEN, RI, RJ, RK, _first, _moment, _prefetch_run,
@@ -140,11 +143,40 @@ def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rst
     return g - g0
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _pgrad(phi, c, idx, s1, s2, dinv, periodic):
+    """Component c of grad(phi) at the face of flat (ghosted) index idx, as the projection takes
+    it (ibmflow.fluid.operators.project): zero on a wall's last face."""
+    i = idx // (s1 * s2) - 1
+    j = (idx // s2) % s1 - 1
+    k = idx % s2 - 1
+    n = phi.shape[c]
+    a = i if c == 0 else (j if c == 1 else k)
+    if a + 1 < n:
+        a1 = a + 1
+    elif periodic[c]:
+        a1 = 0
+    else:
+        return 0.0
+    if c == 0:
+        return (phi[a1, j, k] - phi[i, j, k]) * dinv[0]
+    if c == 1:
+        return (phi[i, a1, k] - phi[i, j, k]) * dinv[1]
+    return (phi[i, j, a1] - phi[i, j, k]) * dinv[2]
+
+
 @nb.njit(cache=True, nogil=True, parallel=True)
-def ghost_targets(u, v, w, gstart, rel, sten, st, smask, velocity, omega, radius, target):
+def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity, omega, radius,
+                  phi, cp, dinv, periodic, target):
     """The value every ghost node takes, from the field before any is set: 2 u_IB - u_M (seed
     eq. 52), u_IB the rigid velocity at the node's projection on the surface; particles in
-    parallel (reads only)."""
+    parallel (reads only). Where cp[p] = alpha dt != 0 the ghost node's value is meant for the
+    projected field the stage ends with: cp grad(phi) of the last pressure is added to it (Kim &
+    Moin 1985's boundary condition for the intermediate velocity), so the projection moves it
+    by cp grad(phi_new - phi), not cp grad(phi_new). The mirror point is read from u* as it is:
+    corrected there too, the ghost value would take twice the pressure gradient, a feedback
+    that grew without bound within 52 steps (docs/forcing.md)."""
+    s1, s2 = shape[1], shape[2]
     for p in prange(radius.shape[0]):
         r = radius[p]
         for c in range(3):
@@ -169,6 +201,8 @@ def ghost_targets(u, v, w, gstart, rel, sten, st, smask, velocity, omega, radius
                             phim += wgt * val
                             m += 1
                 target[g] = 2.0 * ub - phim
+                if cp[p] != 0.0:
+                    target[g] += cp[p] * _pgrad(phi, c, gnode[g], s1, s2, dinv, periodic)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -216,6 +250,11 @@ def impose(u, v, w, shape, members, velocity, omega, position, origin, spacing, 
             torque[p, e] = ts[e]
 
 
+# a particle that moves less than this fraction of a cell per step keeps its ghost nodes for
+# tens of steps: the last pressure belongs to them (docs/forcing.md, "Ghost cell: the pressure")
+STILL = 0.01
+
+
 class GhostCell(ForcingScheme):
     stage = "pre_projection"
     margin = 3
@@ -226,10 +265,41 @@ class GhostCell(ForcingScheme):
 
     class Params(CouplingParams):
         kind: Literal["ghost_cell"] = "ghost_cell"
+        pressure_correction: Literal["auto", "always", "never"] = Field(
+            "auto", description="add the last pressure gradient to the ghost values, so that "
+            "the projection leaves them at their targets (Kim & Moin 1985): converged in dt. "
+            "auto: for particles that moved less than 0.01 cells in the last step; always: for "
+            "all (a sphere crossing cells then feels force spikes as its ghost nodes change)")
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
         self.work = Workspace()
+        self._last_position = None
+
+    def begin_stage(self, stage: int, adt: float) -> None:
+        self._stage = stage
+
+    def state_dict(self) -> dict:
+        return {} if self._last_position is None else {"last_position": self._last_position}
+
+    def load_state_dict(self, d: dict) -> None:
+        if "last_position" in d:
+            self._last_position = np.array(d["last_position"])
+
+    def _corrected(self, position) -> np.ndarray:
+        """Per particle, whether its ghost values take the last pressure gradient."""
+        mode = self.params.pressure_correction
+        n = position.shape[0]
+        if mode != "auto":
+            return np.full(n, mode == "always")
+        last = self._last_position
+        if last is None or last.shape != position.shape:
+            return np.zeros(n, bool)  # no pressure yet, or no last step
+        g = self.grid
+        d = position - last
+        L = np.array(g.lengths)
+        d = np.where(g.periodic, d - L * np.round(d / L), d)  # a wrap across a periodic side
+        return (np.abs(d) / np.array(g.spacing)).max(axis=1) < STILL
 
     def update_geometry(self, state, origin, solid, B) -> None:
         g = self.grid
@@ -260,8 +330,15 @@ class GhostCell(ForcingScheme):
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         views, shape = flat(fields)
-        ghost_targets(*views, self.gstart, self.rel, self.sten, self.st, self.smask,
-                      state.velocity, state.angular_velocity, state.radius, self.target)
+        if self._stage == 0:  # the geometry of fixed particles is built once, so judged here
+            self.corrected = self._corrected(state.position)
+            self._last_position = state.position.copy()
+        fl = self.fluid_solver
+        phi = fl.phi if fl is not None else np.zeros((1, 1, 1))
+        cp = adt * self.corrected if fl is not None else np.zeros(n)
+        ghost_targets(*views, shape, self.gstart, self.gnode, self.rel, self.sten, self.st,
+                      self.smask, state.velocity, state.angular_velocity, state.radius, phi, cp,
+                      np.array([1.0 / h for h in g.spacing]), np.array(g.periodic), self.target)
         for members in groups:
             impose(*views, shape, members, state.velocity, state.angular_velocity,
                    state.position, sr.origin, np.array(g.spacing), sr.rstart, sr.runs,
