@@ -275,6 +275,7 @@ class GhostCell(ForcingScheme):
         super().set_fluid(nu)
         self.work = Workspace()
         self._last_position = None
+        self._stage, self.corrected = 0, None
 
     def begin_stage(self, stage: int, adt: float) -> None:
         self._stage = stage
@@ -330,7 +331,7 @@ class GhostCell(ForcingScheme):
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         views, shape = flat(fields)
-        if self._stage == 0:  # the geometry of fixed particles is built once, so judged here
+        if self._stage == 0 or self.corrected is None:  # here: fixed particles' geometry is once
             self.corrected = self._corrected(state.position)
             self._last_position = state.position.copy()
         fl = self.fluid_solver
