@@ -9,7 +9,7 @@
 # other by the spring-dashpot model. The positions are written to particles.h5; then
 #   ibmflow focusing RUN_RE250 RUN_RE50 --figure focusing.png
 # prints the spread of the cross-section positions about the focusing points over time and
-# draws the histograms (docs/focusing.md).
+# draws the histograms (docs/focusing.md). About 12 minutes on 2 cores.
 name: focusing
 description: inertial focusing of 1 um particles in a 10 um square channel (seed fig. 5-4)
 domain:
@@ -26,6 +26,6 @@ particles:
 interactions:
   - {kind: spring_dashpot, normal_stiffness: "1 N/m", restitution: 0.9, friction: 0.3}
 forcing: {kind: volume_fraction}
-time: {end: 2.0e-5, dt: auto, cfl: 0.5, viscous: explicit}
+time: {end: 6.0e-5, dt: auto, cfl: 0.5, viscous: explicit}
 output:
   particle_series: {every: 20}

@@ -1,12 +1,15 @@
 """Inertial focusing in a square duct (seed ch. 5, fig. 5-4): where the particles of a run gather
 in the cross-section over time, and how tightly.
 
-A run's particle series (``particles.h5``) is read at a few times. The cross-section positions,
+A run's particle series (``particles.h5``) is split into a few windows of time. The cross-section positions,
 relative to the duct's centre and divided by the half-widths, are folded by the square's eight
 symmetries into the triangle 0 <= b <= a <= 1, so the four face-centred focusing points of a
 square duct become one point (a = z_eq/h, b = 0). The spread is the RMS distance of the folded
 positions from their mean, in half-widths: 0.29-0.33 for particles spread evenly, 0 when
-every particle sits on a focusing point. ``ibmflow focusing RUN [RUN ...]`` prints it per time,
+every particle sits on a focusing point. Focusing in a square duct goes in two stages (Zhou &
+Papautsky 2013): the particles first gather on a ring near the walls, then drift along it to the
+face centres, many times more slowly; the ring spread, the standard deviation of a alone,
+measures the first stage. ``ibmflow focusing RUN [RUN ...]`` prints it per time,
 writes ``focusing.json`` into each run folder and draws the histograms and spreads side by side.
 """
 
@@ -32,18 +35,23 @@ def spread(folded: np.ndarray) -> tuple[float, np.ndarray]:
 
 def analyse(times: np.ndarray, position: np.ndarray, lengths, flow_axis: int, samples: int = 6,
             bins: int = 20) -> dict:
-    """Histograms (bins x bins over [-1, 1]^2 of the cross-section) and spreads at ``samples``
-    record times spread evenly from the first record to the last."""
+    """The records split into ``samples`` consecutive windows of equal length in records; per
+    window the histogram of every record's cross-section positions (bins x bins over [-1, 1]^2,
+    the particles' streams) and the spread of them all, with the window's last time."""
     cross = [a for a in range(3) if a != flow_axis]
     half = np.array([lengths[a] / 2 for a in cross])
-    picks = np.unique(np.linspace(0, len(times) - 1, samples).round().astype(int))
-    out = {"cross_axes": ["xyz"[a] for a in cross], "times": [], "spread": [], "focus": [],
-           "histograms": [], "bins": bins, "particles": int(position.shape[1])}
-    for k in picks:
-        yz = (position[k][:, cross] - half) / half
-        s, c = spread(fold(yz))
+    edges = np.unique(np.linspace(0, len(times), samples + 1).round().astype(int))
+    out = {"cross_axes": ["xyz"[a] for a in cross], "times": [], "window_start": [],
+           "spread": [], "ring_spread": [], "focus": [], "histograms": [], "bins": bins,
+           "particles": int(position.shape[1])}
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        yz = ((position[lo:hi][:, :, cross] - half) / half).reshape(-1, 2)
+        folded = fold(yz)
+        s, c = spread(folded)
         hist, _, _ = np.histogram2d(yz[:, 0], yz[:, 1], bins=bins, range=[[-1, 1], [-1, 1]])
-        out["times"].append(float(times[k]))
+        out["ring_spread"].append(float(folded[:, 0].std()))
+        out["window_start"].append(float(times[lo]))
+        out["times"].append(float(times[hi - 1]))
         out["spread"].append(s)
         out["focus"].append(c.tolist())
         out["histograms"].append(hist.astype(int).tolist())
@@ -72,7 +80,7 @@ def analyse_run(folder: Path, samples: int, bins: int) -> dict:
 
 
 def figure(results: list[dict], path: Path, labels: list[str]) -> Path:
-    """One row per run: the cross-section histograms at the sampled times, then the spread."""
+    """One row per run: the cross-section histograms of the windows; last, every run's spread."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -82,20 +90,24 @@ def figure(results: list[dict], path: Path, labels: list[str]) -> Path:
     fig, axes = plt.subplots(len(results), cols + 1, figsize=(2.2 * (cols + 1), 2.3 * len(results)),
                              squeeze=False)
     for row, (r, label) in enumerate(zip(results, labels)):
-        for k, (t, h) in enumerate(zip(r["times"], r["histograms"])):
+        for k, (t0, t, h) in enumerate(zip(r["window_start"], r["times"], r["histograms"])):
             ax = axes[row, k]
-            ax.imshow(np.array(h).T, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis")
-            ax.set_title(f"{label}\nt = {t * 1e6:.3g} us" if k == 0 else f"t = {t * 1e6:.3g} us",
-                         fontsize=8)
+            ax.imshow(np.array(h).T, origin="lower", extent=(-1, 1, -1, 1), cmap="magma")
+            span = f"t = {t0 * 1e6:.3g}-{t * 1e6:.3g} us"
+            ax.set_title(f"{label}\n{span}" if k == 0 else span, fontsize=8)
             ax.set_xticks([])
             ax.set_yticks([])
         for k in range(len(r["times"]), cols):
             axes[row, k].axis("off")
         ax = axes[row, cols]
-        ax.plot(np.array(r["times"]) * 1e6, r["spread"], "o-")
+        for other, name in zip(results, labels):
+            t = np.array(other["times"]) * 1e6
+            ax.plot(t, other["spread"], "o-", label=f"{name} spread", lw=2.0 if other is r else 0.8)
+            ax.plot(t, other["ring_spread"], "s--", label=f"{name} ring", lw=2.0 if other is r else 0.8)
         ax.set_xlabel("t (us)", fontsize=8)
         ax.set_ylabel("spread (half-widths)", fontsize=8)
         ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=110)
@@ -115,8 +127,9 @@ def main(args) -> int:
         results.append(r)
         labels.append(Path(d).name)
         print(f"{d}: {r['particles']} particles")
-        for t, s, c in zip(r["times"], r["spread"], r["focus"]):
-            print(f"  t = {t:.4g} s  spread {s:.4f}  focus (a, b) = ({c[0]:.3f}, {c[1]:.3f})")
+        for t, s, q, c in zip(r["times"], r["spread"], r["ring_spread"], r["focus"]):
+            print(f"  t to {t:.4g} s  spread {s:.4f}  ring spread {q:.4f}  focus (a, b) = "
+                  f"({c[0]:.3f}, {c[1]:.3f})")
     if args.figure:
         print(figure(results, Path(args.figure), labels))
     return 0
