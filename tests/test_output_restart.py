@@ -92,13 +92,14 @@ def test_dry_dem_restart_is_bitwise(tmp_path):
     assert np.any(state["dem/wall_hist"] != 0)
 
 
-@pytest.mark.parametrize("kind, density", [("volume_fraction", 1.02), ("ghost_cell", 1.001)])
-def test_coupled_restart_is_bitwise(tmp_path, example, kind, density):
-    """A sphere sinking slowly in a closed box (2 cells per diameter): state, time series and
-    particle series of a killed and restarted run match the uninterrupted run (with ghost cell
-    the sphere is slow enough for the pressure correction in most steps, which needs its last
-    position across the restart)."""
-    scene = [example("settling_sphere.yaml"), "--set", "domain.cells=[8,8,24]",
+@pytest.mark.parametrize("kind, density, cells", [("volume_fraction", 1.02, "[8,8,24]"),
+                                                  ("ghost_cell", 1.001, "[16,16,48]")])
+def test_coupled_restart_is_bitwise(tmp_path, example, kind, density, cells):
+    """A sphere sinking slowly in a closed box (2 and 4 cells per diameter): state, time series
+    and particle series of a killed and restarted run match the uninterrupted run (with ghost
+    cell the sphere is slow enough, and far enough from the walls, for the pressure correction
+    in all but the first step, which needs its last position across the restart)."""
+    scene = [example("settling_sphere.yaml"), "--set", f"domain.cells={cells}",
              "--set", f"forcing.kind={kind}", "--set", "time.end=null",
              "--set", f"particles.groups.0.items.0.density={density}", "--set", "reference=null",
              "--set", "averaging.start=0"]

@@ -253,6 +253,18 @@ def impose(u, v, w, shape, members, velocity, omega, position, origin, spacing, 
 # a particle that moves less than this fraction of a cell per step keeps its ghost nodes for
 # tens of steps: the last pressure belongs to them (docs/forcing.md, "Ghost cell: the pressure")
 STILL = 0.01
+# nor one within this many cells of a wall: there the correction swung a sheared suspension's
+# wall stress by +-20 % for a few hundred steps (docs/forcing.md)
+NEAR_WALL = 3.0
+
+
+def _near_a_wall(position, radius, grid, gap) -> np.ndarray:
+    """Per sphere, whether its surface is closer than gap to a wall."""
+    near = np.zeros(position.shape[0], bool)
+    for a in range(3):
+        if not grid.periodic[a]:
+            near |= np.minimum(position[:, a], grid.lengths[a] - position[:, a]) - radius < gap
+    return near
 
 
 class GhostCell(ForcingScheme):
@@ -268,8 +280,9 @@ class GhostCell(ForcingScheme):
         pressure_correction: Literal["auto", "always", "never"] = Field(
             "auto", description="add the last pressure gradient to the ghost values, so that "
             "the projection leaves them at their targets (Kim & Moin 1985): converged in dt. "
-            "auto: for particles that moved less than 0.01 cells in the last step; always: for "
-            "all (a sphere crossing cells then feels force spikes as its ghost nodes change)")
+            "auto: for particles that moved less than 0.01 cells in the last step and are more "
+            "than 3 cells from a wall; always: for all (a sphere crossing cells then feels "
+            "force spikes as its ghost nodes change)")
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
@@ -287,7 +300,7 @@ class GhostCell(ForcingScheme):
         if "last_position" in d:
             self._last_position = np.array(d["last_position"])
 
-    def _corrected(self, position) -> np.ndarray:
+    def _corrected(self, position, radius) -> np.ndarray:
         """Per particle, whether its ghost values take the last pressure gradient."""
         mode = self.params.pressure_correction
         n = position.shape[0]
@@ -300,7 +313,8 @@ class GhostCell(ForcingScheme):
         d = position - last
         L = np.array(g.lengths)
         d = np.where(g.periodic, d - L * np.round(d / L), d)  # a wrap across a periodic side
-        return (np.abs(d) / np.array(g.spacing)).max(axis=1) < STILL
+        still = (np.abs(d) / np.array(g.spacing)).max(axis=1) < STILL
+        return still & ~_near_a_wall(position, radius, g, NEAR_WALL * max(g.spacing))
 
     def update_geometry(self, state, origin, solid, B) -> None:
         g = self.grid
@@ -332,7 +346,7 @@ class GhostCell(ForcingScheme):
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         views, shape = flat(fields)
         if self._stage == 0 or self.corrected is None:  # here: fixed particles' geometry is once
-            self.corrected = self._corrected(state.position)
+            self.corrected = self._corrected(state.position, state.radius)
             self._last_position = state.position.copy()
         fl = self.fluid_solver
         phi = fl.phi if fl is not None else np.zeros((1, 1, 1))
