@@ -254,7 +254,7 @@ def impose(u, v, w, shape, members, velocity, omega, position, origin, spacing, 
 # tens of steps: the last pressure belongs to them (docs/forcing.md, "Ghost cell: the pressure")
 STILL = 0.01
 # nor one within this many cells of a wall: there the correction swung a sheared suspension's
-# wall stress by +-20 % for a few hundred steps (docs/forcing.md)
+# wall stress by up to 27 % for about 40 steps (docs/forcing.md)
 NEAR_WALL = 3.0
 
 
