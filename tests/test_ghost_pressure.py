@@ -68,25 +68,27 @@ def test_sheared_suspension_converged_in_dt():
     assert abs(coarse / fine - 1) < 0.01, (coarse, fine)
 
 
-def test_a_fast_sphere_keeps_the_uncorrected_values():
-    """auto corrects only particles that moved less than 0.01 cells in the last step: a sphere
-    crossing cells changes its ghost nodes every few steps, and with the correction its force
-    spiked 50-fold at each change (docs/forcing.md). The first step has no pressure yet."""
+def _corrected_per_step(*sets: str) -> list[bool]:
     scene = load_scene(EXAMPLES / "duct_lift.yaml", [
-        "forcing.kind=ghost_cell", "domain.cells=[20,20,20]", "time.steps=4"])
+        "forcing.kind=ghost_cell", "domain.cells=[20,20,20]", "time.steps=4", *sets])
     sim = Simulation(scene, 1)
     seen = []
     sim.add_callback(lambda s: seen.append(bool(s.forcing.scheme.corrected[0])))
     sim.run()
-    assert seen == [False] * 4
-    scene = load_scene(EXAMPLES / "duct_lift.yaml", [
-        "forcing.kind=ghost_cell", "domain.cells=[20,20,20]", "time.steps=4",
-        "particles.groups.0.items.0.constraint=fixed"])
-    sim = Simulation(scene, 1)
-    seen = []
-    sim.add_callback(lambda s: seen.append(bool(s.forcing.scheme.corrected[0])))
-    sim.run()
-    assert seen == [False, True, True, True]
+    return seen
+
+
+def test_auto_corrects_only_still_spheres_away_from_the_walls():
+    """auto corrects only particles that moved less than 0.01 cells in the last step and lie
+    more than 3 cells from a wall: a sphere crossing cells changes its ghost nodes every few
+    steps, and with the correction its force spiked 50-fold at each change; near a wall a
+    suspension's wall stress swung by up to 27 % (docs/forcing.md). The first step has no
+    pressure yet. Duct of 20 cells (h = 0.5 um), sphere of radius 0.625 um."""
+    assert _corrected_per_step() == [False] * 4  # moving along the flow
+    fixed = "particles.groups.0.items.0.constraint=fixed"
+    assert _corrected_per_step(fixed) == [False, True, True, True]  # 3.75 h from the wall
+    near = "particles.groups.0.items.0.position=[5e-6,5e-6,8.5e-6]"  # 1.75 h from the wall
+    assert _corrected_per_step(fixed, near) == [False] * 4
 
 
 def test_an_unknown_correction_is_refused_naming_the_field():

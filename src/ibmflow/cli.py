@@ -366,13 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dir", help="run folder (holds timeseries.csv, profiles/)")
     sp.set_defaults(func=cmd_plot)
 
-    sp = sub.add_parser("focusing", help="cross-section histograms and spread of the particles of "
-                                         "duct runs over time (ibmflow.diagnostics.focusing)")
-    sp.add_argument("dirs", nargs="+", help="run folders with a particle series")
-    sp.add_argument("--samples", type=int, default=6, help="times to sample (default 6)")
-    sp.add_argument("--bins", type=int, default=20, help="histogram bins per axis (default 20)")
-    sp.add_argument("--figure", help="write the figure to this PNG")
-    sp.set_defaults(func=lambda a: __import__("ibmflow.diagnostics.focusing", fromlist=["main"]).main(a))
+    from ibmflow.diagnostics.focusing import add_parser as add_focusing
+
+    add_focusing(sub)
     return p
 
 

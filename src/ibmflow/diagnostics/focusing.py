@@ -116,6 +116,17 @@ def figure(results: list[dict], path: Path, labels: list[str]) -> Path:
     return path
 
 
+def add_parser(sub) -> None:
+    """``ibmflow focusing`` on the CLI's subcommands."""
+    sp = sub.add_parser("focusing", help="cross-section histograms and spread of the particles of "
+                                         "duct runs over time (ibmflow.diagnostics.focusing)")
+    sp.add_argument("dirs", nargs="+", help="run folders with a particle series")
+    sp.add_argument("--samples", type=int, default=6, help="windows of time (default 6)")
+    sp.add_argument("--bins", type=int, default=20, help="histogram bins per axis (default 20)")
+    sp.add_argument("--figure", help="write the figure to this PNG")
+    sp.set_defaults(func=main)
+
+
 def main(args) -> int:
     results, labels = [], []
     for d in args.dirs:
