@@ -17,14 +17,15 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
+import numba
 import numpy as np
 from pydantic import Field
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.kernels import KERNELS, SUPPORT
-from ibmflow.forcing.markers import (force_markers, force_markers_cg, interp_component,
-                                     local_marker_solve, marker_stencils, sphere_markers,
-                                     spread_component)
+from ibmflow.forcing.marker_box import force_markers_cg, local_marker_solve
+from ibmflow.forcing.markers import (force_markers, interp_component, marker_stencils,
+                                     sphere_markers, spread_component)
 
 # the preconditioner of the coupled marker system: each particle's own system, solved to this
 # relative residual in at most this many Jacobi-PCG iterations
@@ -103,9 +104,12 @@ class DirectForcing(ForcingScheme):
         self.B = B
         self.dims = np.array([g.cells[a] if g.periodic[a] and B >= g.cells[a] else B
                               for a in range(3)], dtype=np.int64)
+        shape = (len(state.radius), 3, 3, int(self.dims.max()))
+        if getattr(self, "GMAP", None) is None or self.GMAP.shape != shape:
+            self.GMAP = np.full(shape, -1, np.int64)
         marker_stencils(state.position, self.mk_start, self.mk_dir, self.mk_r, np.array(g.spacing),
                         np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel], B,
-                        self.IDX, self.W, self.LOC)
+                        self.IDX, self.W, self.LOC, self.GMAP)
 
     def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)
@@ -224,8 +228,8 @@ class DirectForcing(ForcingScheme):
             col = np.zeros(nm)
             for c in range(3):
                 col[:] = 0.0
-                local_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start, self.IDX,
-                                    self.W, self.LOC, self.dims, nx, scale,
+                local_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start, self.LOC,
+                                    self.W, self.dims, nx, scale,
                                     PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, col)
                 out[:, c] = col
             return out
@@ -344,10 +348,11 @@ class DirectForcing(ForcingScheme):
             warm = adt / self._X_adt[k] if self._X_adt[k] > 0.0 else 0.0
             for members in groups:
                 force_markers_cg(*fields, members, state.velocity, state.angular_velocity,
-                                 self.mk_start, self.mk_dir, self.mk_r, self.mk_dv, self.IDX,
-                                 self.W, self.LOC, self.dims, nx, g.cell_volume,
+                                 self.mk_start, self.mk_dir, self.mk_r, self.mk_dv, self.LOC,
+                                 self.W, self.GMAP, self.dims, nx, g.cell_volume,
                                  self.params.tolerance, self.params.max_iterations,
-                                 self._X[k], warm, fp, tp, self._iters)
+                                 self._X[k], warm, fp, tp, self._iters,
+                                 numba.get_num_threads())
                 force[members] += fp[members]
                 torque[members] += tp[members]
             self._X_adt[k] = adt
