@@ -128,3 +128,23 @@ def test_box_iterations_are_those_of_cg_on_the_field(case, kernel):
             rz, rz_old = res @ z, rz
             d = z + rz / rz_old * d
         np.testing.assert_allclose(sc._X[0][:, c], x, rtol=0, atol=1e-9 * np.abs(x).max())
+
+
+@pytest.mark.parametrize("kernel", ["roma3", "peskin4"])
+@pytest.mark.parametrize("case", ["inside", "wrapped", "wall"])
+def test_spreading_in_boxes_is_the_spreading_on_the_field(case, kernel):
+    """The implicit solve's spreading, particle by particle in its box (spread_boxes), against
+    the marker by marker spreading on the field, to round-off."""
+    from ibmflow.forcing.marker_box import spread_boxes
+
+    sim, sc, before, *_ = solved(case, kernel, 1)
+    nx = SUPPORT[kernel]
+    vals = np.random.default_rng(5).normal(size=sc.mk_r.size)
+    for c in range(3):
+        want = np.zeros_like(before[c])
+        spread_component(want, c, sc.IDX, sc.W, nx, vals)
+        got = np.zeros_like(before[c])
+        spread_boxes(got, c, np.array([0]), sc.mk_start, sc.LOC, sc.W, sc.GMAP, sc.dims, nx,
+                     vals, 2)
+        assert np.abs(want).max() > 0
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * np.abs(want).max())

@@ -23,9 +23,9 @@ from pydantic import Field
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.kernels import KERNELS, SUPPORT
-from ibmflow.forcing.marker_box import force_markers_cg, local_marker_solve
+from ibmflow.forcing.marker_box import force_markers_cg, local_marker_solve, spread_boxes
 from ibmflow.forcing.markers import (force_markers, interp_component, marker_stencils,
-                                     sphere_markers, spread_component)
+                                     sphere_markers)
 
 # the preconditioner of the coupled marker system: each particle's own system, solved to this
 # relative residual in at most this many Jacobi-PCG iterations
@@ -164,7 +164,7 @@ class DirectForcing(ForcingScheme):
         fl = self.fluid_solver
         return fl is not None and fl.viscous != "explicit" and self.params.solver == "cg"
 
-    def _apply_implicit(self, fields, state, adt):
+    def _apply_implicit(self, fields, state, adt, groups):
         """Marker forces inside the implicit viscous solve: find the marker impulses x with
 
             S P (u* + H^-1 P (dV/h^3) S^T x) = R^T (V - M^-1 R x),
@@ -255,6 +255,7 @@ class DirectForcing(ForcingScheme):
                 return z0 - sum(Zk * y[owner, k][:, None] for k, Zk in enumerate(Z))
 
         col = np.empty(nm)
+        threads = numba.get_num_threads()
 
         def apply_a(d):
             # S P H^-1 P S^T d: spread, its divergence-free part, the implicit viscous
@@ -263,7 +264,10 @@ class DirectForcing(ForcingScheme):
             bufs = []
             for c in range(3):
                 buf = np.zeros_like(fields[c])
-                spread_component(buf, c, self.IDX, self.W, nx, scale * d[:, c])
+                vals = np.ascontiguousarray(scale * d[:, c])
+                for members in groups:  # boxes of a colour group do not overlap
+                    spread_boxes(buf, c, members, self.mk_start, self.LOC, self.W, self.GMAP,
+                                 self.dims, nx, vals, threads)
                 bufs.append(buf)
             bufs = list(fl.project_copy(bufs, homogeneous=True))
             for c in range(3):
@@ -336,7 +340,7 @@ class DirectForcing(ForcingScheme):
 
     def apply(self, fields, state, adt, groups):
         if self._implicit():
-            return self._apply_implicit(fields, state, adt)
+            return self._apply_implicit(fields, state, adt, groups)
         g = self.grid
         n = len(state)
         force = np.zeros((n, 3))

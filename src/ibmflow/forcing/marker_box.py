@@ -379,3 +379,35 @@ def local_marker_solve(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, o
         _box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
         for k in range(nl):
             out[n0 + k] = x[k]
+
+
+@nb.njit(**_JIT)
+def spread_boxes(buf, c, members, mk_start, LOC, W, GMAP, dims, nx, vals, nchunk):
+    """buf += sum_l vals[l] delta_h(x - X_l) on component c's nodes for the markers of
+    ``members`` (particles whose boxes do not overlap: a colour group), each particle spread
+    into its box and the box added to buf once; ``nchunk`` parts in parallel."""
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    nmax = 0
+    for m in range(members.shape[0]):
+        nmax = max(nmax, mk_start[members[m] + 1] - mk_start[members[m]])
+    nchunk = max(1, min(nchunk, members.shape[0]))
+    for t in prange(nchunk):
+        scr = np.zeros(d0 * d1 * d2)
+        rows = np.empty((nmax, nx * nx), np.uint32)
+        wab = np.empty((nmax, nx * nx))
+        iz = np.empty((nmax, nx), np.uint32)
+        wz = np.empty((nmax, nx))
+        lo = np.empty(d0 * d1, np.int64)
+        hi = np.empty(d0 * d1, np.int64)
+        for m in range(t, members.shape[0], nchunk):
+            p = members[m]
+            n0, n1 = mk_start[p], mk_start[p + 1]
+            lo[:] = d2
+            hi[:] = -1
+            for k in range(n1 - n0):
+                _table_row(LOC, W, n0 + k, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi)
+            for k in range(n1 - n0):
+                if vals[n0 + k] != 0.0:
+                    _box_spread(scr, rows, wab, iz, wz, k, vals[n0 + k])
+            _rows(buf, GMAP[p, c, 0], GMAP[p, c, 1], GMAP[p, c, 2], d0, d1, d2, scr, lo, hi,
+                  True)
