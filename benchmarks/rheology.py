@@ -10,6 +10,7 @@ would take. Run it on a quiet machine, one process at a time:
 
     python benchmarks/rheology.py [--cells 120] [--steps 5] [--rates 2500,100] [--threads 1,2]
         [--forcing volume_fraction] [--viscous explicit] [--dt-factor F]
+        [--viscous-tolerance T]
 
 With ``--viscous crank_nicolson --forcing direct_forcing`` the step may pass the explicit viscous
 limit: ``dt: auto`` then sets it (advective CFL, the particles' surface speed), or
@@ -47,7 +48,7 @@ SCENE = {
 
 
 def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscous: str = "explicit",
-         factor: float = 0.0) -> dict:
+         factor: float = 0.0, tolerance: float = 0.0) -> dict:
     import copy
 
     from ibmflow.config.loader import load_scene
@@ -59,6 +60,8 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscou
     data["domain"]["boundaries"]["z"]["low"]["velocity"][0] = -u
     data["domain"]["boundaries"]["z"]["high"]["velocity"][0] = u
     data["forcing"] = {"kind": forcing}
+    if tolerance > 0:
+        data["forcing"]["viscous_tolerance"] = tolerance
     data["time"]["steps"] = steps + 2
     data["time"]["viscous"] = viscous
     sim = Simulation(load_scene(data), threads)
@@ -67,14 +70,17 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscou
         sim = Simulation(load_scene(data), threads)
     for _ in range(2):  # kernels loaded, neighbour lists built
         sim.step()
+    scheme = getattr(sim.forcing, "scheme", None)
+    iterations = []
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step()
+        iterations.append(getattr(scheme, "last_iterations", 0))
     per_step = (time.perf_counter() - t0) / steps
     per_strain = 1.0 / (rate * sim.dt)
     return {"dt": sim.dt, "limit": sim.dt_limit, "s_per_step": per_step,
             "steps_per_strain": per_strain, "s_per_strain": per_strain * per_step,
-            "substeps": int(getattr(sim.dem, "substeps", 0)),
+            "substeps": int(getattr(sim.dem, "substeps", 0)), "iterations": iterations,
             "explicit_limit": sim.viscous_limit}
 
 
@@ -89,12 +95,14 @@ def main() -> None:
                     choices=["explicit", "crank_nicolson", "backward_euler"])
     ap.add_argument("--dt-factor", type=float, default=0.0,
                     help="dt as a multiple of the explicit viscous limit (default: dt auto)")
+    ap.add_argument("--viscous-tolerance", type=float, default=0.0,
+                    help="direct_forcing's viscous_tolerance (default: the scheme's)")
     ap.add_argument("--child", nargs=3, metavar=("RATE", "THREADS", "FORCING"),
                     help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:  # one configuration per process: the thread count is set before numba starts
         r = _one(a.cells, float(a.child[0]), a.steps, int(a.child[1]), a.child[2], a.viscous,
-                 a.dt_factor)
+                 a.dt_factor, a.viscous_tolerance)
         print(json.dumps(r))
         return
     print(f"seed rheology, dispersed (400 spheres, phi 0.121), {a.cells}^3 cells, "
@@ -104,7 +112,9 @@ def main() -> None:
             env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
             out = subprocess.run([sys.executable, __file__, "--cells", str(a.cells), "--steps",
                                   str(a.steps), "--viscous", a.viscous, "--dt-factor",
-                                  str(a.dt_factor), "--child", str(rate), str(threads), a.forcing],
+                                  str(a.dt_factor), "--viscous-tolerance",
+                                  str(a.viscous_tolerance), "--child", str(rate), str(threads),
+                                  a.forcing],
                                  capture_output=True, text=True, env=env)
             if out.returncode != 0:
                 print(f"  {rate:g} 1/s, {threads} thread(s): failed: {out.stderr.strip()[-300:]}")
@@ -115,7 +125,8 @@ def main() -> None:
                   f"{r['dt'] / 1e-10:.3g} x the seed's 0.1 ns), "
                   f"{r['s_per_step']:.3f} s/step, {r['steps_per_strain']:.3g} steps and "
                   f"{r['s_per_strain']:.3g} s per unit strain ({r['s_per_strain'] / 86400:.3g} "
-                  f"days), DEM sub-steps per step {r['substeps']}")
+                  f"days), DEM sub-steps per step {r['substeps']}, marker-solve iterations in "
+                  f"the last stage of each timed step {r['iterations']}")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ibmflow.config.loader import ConfigError, load_scene
@@ -99,7 +100,7 @@ def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio, dem):
     assert np.linalg.norm(w["velocity"]["mean"]) < 0.01 * 0.075
 
 
-def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1):
+def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1, run=True):
     """The seed's glass spheres (d = 1 um, 2.5 g/cm^3, ch. 6) at random (seed 0), at least
     0.6 h from the walls, in water-glycerol (0.996 g/cm^3, 8.5 mPa s) sheared at 2500 1/s,
     spring-dashpot and van der Waals as in the seed, 5 cells per diameter."""
@@ -130,6 +131,8 @@ def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1):
     if mode != "explicit":
         scene["time"].update(viscous=mode, dt=factor * 0.9 * sim.viscous_limit)
         sim = Simulation(load_scene(scene), threads)
+    if not run:
+        return None, sim
     ref = sim.run()["diagnostics"]["reference"]
     return ref, sim
 
@@ -153,6 +156,23 @@ def test_sheared_suspension_past_the_viscous_limit_keeps_its_viscosity(factor,
     assert sim.step_count < 1300 / factor
     assert ref["mu_r"] == pytest.approx(explicit_suspension["mu_r"], rel=0.005)
     assert ref["mu_r_std"] < 0.005 * ref["mu_r"]
+
+
+def test_the_marker_solve_converges_at_1000_times_the_viscous_limit():
+    """The 6-sphere suspension at 1000 x 0.9 of the explicit viscous limit: with the
+    least-squares commutator in the preconditioner every step's marker solve meets its
+    tolerance (1e-3; measured at most 9.95e-4, 7.0 iterations per stage on average); with each
+    particle's marker system alone it stopped at the cap of 50 iterations at residuals up to
+    1.05e-2 (49 iterations on average)."""
+    _, sim = _suspension("crank_nicolson", 1000, 1e-5, run=False)
+    sc = sim.forcing.scheme
+    iterations, residuals = [], []
+    for _ in range(12):
+        sim.step()
+        iterations.append(sc.last_iterations)
+        residuals.append(sc.step_residual)
+    assert max(residuals) <= sc.params.viscous_tolerance, residuals
+    assert np.mean(iterations) < 15, iterations
 
 
 def test_a_marker_solve_that_fails_stops_the_run_naming_it():

@@ -1,4 +1,4 @@
-"""Direct forcing's marker solve in each particle's box (forcing/marker_box.py) against the same
+"""Direct forcing's marker solve in each particle's box (forcing/marker_solve.py) against the same
 operators taken on the whole field (forcing/markers.py): the constraint met, the field change
 the spread of the solution, the impulse its sum. Inside the domain, with the box wrapping a
 periodic axis shorter than itself, and with kernel nodes beyond a wall."""
@@ -135,7 +135,7 @@ def test_box_iterations_are_those_of_cg_on_the_field(case, kernel):
 def test_spreading_in_boxes_is_the_spreading_on_the_field(case, kernel):
     """The implicit solve's spreading, particle by particle in its box (spread_boxes), against
     the marker by marker spreading on the field, to round-off."""
-    from ibmflow.forcing.marker_box import spread_boxes
+    from ibmflow.forcing.marker_solve import spread_boxes
 
     sim, sc, before, *_ = solved(case, kernel, 1)
     nx = SUPPORT[kernel]

@@ -23,16 +23,21 @@ from pydantic import Field
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.kernels import KERNELS, SUPPORT
-from ibmflow.forcing.marker_box import force_markers_cg, local_marker_solve, spread_boxes
+from ibmflow.forcing.marker_solve import (force_markers_cg, local_marker_solve,
+                                          lsc_marker_solve, spread_boxes)
 from ibmflow.forcing.markers import (force_markers, interp_component, marker_stencils,
                                      sphere_markers)
 
-# the preconditioner of the coupled marker system: each particle's own system, solved to this
-# relative residual in at most this many Jacobi-PCG iterations
+# the preconditioner of the coupled marker system: each particle's own system solved (twice in
+# the least-squares commutator) to this relative residual in at most this many Jacobi-PCG
+# iterations
 PRECONDITIONER_TOLERANCE = 1e-1
 PRECONDITIONER_ITERATIONS = 16
 # implicit solve: a marker system left above this relative residual has failed (it stops the run)
 MARKER_FAILURE = 0.1
+# implicit solve: it stops when this many iterations brought no smaller residual (a crowded
+# suspension's residual levels off near 1e-3 and then wanders: docs/forcing.md)
+STALLED = 6
 
 
 class DirectForcing(ForcingScheme):
@@ -185,8 +190,9 @@ class DirectForcing(ForcingScheme):
         resistance no estimate holds. S P H^-1 P S^T + R^T M^-1 R is symmetric positive
         semi-definite in the marker-volume inner product: flexible conjugate gradients over the
         three components at once (rotation couples them), each iteration one Helmholtz solve
-        per component and two Poisson solves, preconditioned per particle (its marker system
-        and, by Woodbury, its rigid term); warm start from the same stage of the last step; the
+        per component and two Poisson solves, preconditioned per particle (the least-squares
+        commutator of its marker system with the Helmholtz operator and, by Woodbury, its rigid
+        term); warm start from the same stage of the last step; the
         best iterate is kept. Without ``stage_motion`` the particles' velocities are held."""
         g, fl = self.grid, self.fluid_solver
         cn = fl.stage_cn
@@ -221,16 +227,25 @@ class DirectForcing(ForcingScheme):
         def dot(a, b):
             return float(np.sum(dvol * a * b))
 
+        coef = np.array([cn / sp**2 for sp in g.spacing])
+
         def precond(rv):
-            # each particle's own marker system M_p = (dV/h^3) S_p S_p^T, the operator at
-            # cn = 0 without the rigid term, solved inexactly in its local box (flexible CG)
+            # per particle, the least-squares commutator M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1
+            # (H = 1 - cn L in the particle's box; M_p = (dV/h^3) S_p S_p^T its own marker
+            # system, the operator at cn = 0 without the rigid term, solved inexactly in the
+            # box: flexible CG); at cn = 0, M_p^-1
             out = np.zeros((nm, 3))
             col = np.zeros(nm)
             for c in range(3):
                 col[:] = 0.0
-                local_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start, self.LOC,
-                                    self.W, self.dims, nx, scale,
-                                    PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, col)
+                if cn > 0.0:
+                    lsc_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start, self.LOC,
+                                     self.W, self.dims, nx, scale, PRECONDITIONER_TOLERANCE,
+                                     PRECONDITIONER_ITERATIONS, coef, col)
+                else:
+                    local_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start,
+                                       self.LOC, self.W, self.dims, nx, scale,
+                                       PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, col)
                 out[:, c] = col
             return out
 
@@ -304,7 +319,9 @@ class DirectForcing(ForcingScheme):
         tol2 = self.params.viscous_tolerance ** 2
         it = 0
         best = (rr, x.copy())
-        while rr > tol2 * bb and rz > 0.0 and it < self.params.viscous_max_iterations:
+        best_it = 0
+        while (rr > tol2 * bb and rz > 0.0 and it < self.params.viscous_max_iterations
+               and it - best_it < STALLED):
             qq, F = apply_a(d)
             dq = dot(d, qq)
             if dq <= 0.0:
@@ -323,6 +340,7 @@ class DirectForcing(ForcingScheme):
             it += 1
             if rr < best[0]:  # the residual of CG is not monotone: keep the best iterate
                 best = (rr, x.copy())
+                best_it = it
         if best[0] < rr:  # Y = H^-1 P S^T x is linear in x: one more product gives the best's
             rr, x = best
             Y = apply_a(x)[1]

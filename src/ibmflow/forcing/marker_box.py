@@ -1,25 +1,23 @@
-"""Direct forcing's marker systems solved in each particle's local box (``solver: cg``).
+"""A particle's local box for direct forcing's marker systems (``marker_solve``).
 
-Per particle and component the box of nodes its kernels reach is copied once from the field
-into a contiguous buffer; the interpolation, the conjugate-gradient iterations of the marker
-system (dV/h^3) W W^T x = U_d - W u and the spreading of the solution then all work in that
-buffer, which stays in cache, and the spread force is added back to the field once. The kernel
-weights are applied as products of their three 1-D factors (seed eq. 43), so no per-node
-table is built. In the field, the box's rows are scattered through arrays far larger than the
-cache: copying them whole, with each row fetched a few rows ahead, replaces the waits of 27
-scattered reads per marker and component.
+Per particle and component the nodes its kernels reach are copied once from the field into a
+contiguous box, row by row (each box row the span of nodes the markers touch along it); the
+interpolation, the conjugate-gradient iterations of the marker system (dV/h^3) W W^T x = b and
+the spreading of the solution then work in that box and a scratch box, which stay in cache,
+and the spread force is added back to the field once. In the field the rows are scattered
+through arrays far larger than the cache: copying them, each row fetched a few rows ahead,
+replaces the waits of 27 scattered reads per marker and component. A marker's kernel is kept
+as the products of its 1-D weights (seed eq. 43) over the first two axes, with row offsets,
+and its weights along the last.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
-from ibmflow.forcing.geometry import add_moment, rigid_velocity
 from ibmflow.prefetch import prefetch
 
-_JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 # box rows ahead that the copy between field and box prefetches
 ROWS_AHEAD = 4
 
@@ -48,7 +46,7 @@ def _fetch_row(ff, gx, gy, gz, s0, s1, i, j, k0, k1, straight):
 
 
 @nb.njit(cache=True, nogil=True)
-def _rows(f, gx, gy, gz, d0, d1, d2, box, lo, hi, add):
+def box_rows(f, gx, gy, gz, d0, d1, d2, box, lo, hi, add):
     """Over the nodes lo[r]..hi[r] of each box row r = i d1 + j: add False, box[i, j, k] =
     f[gx[i], gy[j], gz[k]] (flat, row-major), 0 where a map is -1; add True, f[gx[i], gy[j],
     gz[k]] += box[i, j, k] where all maps are >= 0, and the box left zero there. The field row
@@ -76,7 +74,7 @@ def _rows(f, gx, gy, gz, d0, d1, d2, box, lo, hi, add):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _row(ff, gi, gj, gz, s0, s1, box, o, k0, k1, straight, add):
-    """One box row's nodes k0..k1-1 (_rows)."""
+    """One box row's nodes k0..k1-1 (box_rows)."""
     inside = gi >= 0 and gj >= 0
     row = gi * s0 + gj * s1
     if add:
@@ -103,7 +101,7 @@ def _row(ff, gi, gj, gz, s0, s1, box, o, k0, k1, straight, add):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _table_row(LOC, W, l, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi):
+def table_row(LOC, W, l, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi):
     """Marker l's kernel in the box as row k of the tables: nx^2 row offsets (unsigned: no
     wraparound test) with their weights along the first two axes, and nx offsets with their
     weights along the last; node rows[k, m] + iz[k, e] has weight wab[k, m] wz[k, e]. A node
@@ -167,7 +165,7 @@ def _interp4(box, rows, wab, iz, wz, k):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _box_interp(box, rows, wab, iz, wz, k):
+def box_interp(box, rows, wab, iz, wz, k):
     """The kernel-weighted sum of box values over marker k's nodes (3 or 4 per axis, unrolled
     along the last: with unsigned offsets, 3.5x faster than the loop)."""
     if iz.shape[1] == 3:
@@ -176,7 +174,7 @@ def _box_interp(box, rows, wab, iz, wz, k):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _box_spread(box, rows, wab, iz, wz, k, val):
+def box_spread(box, rows, wab, iz, wz, k, val):
     """box += val times marker k's kernel weights."""
     if iz.shape[1] == 3:
         i0, i1, i2 = iz[k, 0], iz[k, 1], iz[k, 2]
@@ -209,17 +207,17 @@ def _clear(box, lo, hi, d2):
 
 
 @nb.njit(cache=True, nogil=True)
-def _box_apply(rows, wab, iz, wz, nl, scale, d, scr, q, lo, hi):
+def box_apply(rows, wab, iz, wz, nl, scale, d, scr, q, lo, hi):
     """q = (dV/h^3) W W^T d for the particle's markers (scr: the box, zero in and out)."""
     for k in range(nl):
-        _box_spread(scr, rows, wab, iz, wz, k, scale * d[k])
+        box_spread(scr, rows, wab, iz, wz, k, scale * d[k])
     for k in range(nl):
-        q[k] = _box_interp(scr, rows, wab, iz, wz, k)
+        q[k] = box_interp(scr, rows, wab, iz, wz, k)
     _clear(scr, lo, hi, scr.shape[0] // lo.shape[0])
 
 
 @nb.njit(cache=True, nogil=True)
-def _box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, scale, tol, maxit, scr, d, q, z, lo, hi):
+def box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, scale, tol, maxit, scr, d, q, z, lo, hi):
     """Jacobi-preconditioned CG on one particle's (dV/h^3) W W^T x = b, from x with residual r
     (both updated), to |r| <= tol |b|; returns the iterations taken."""
     rr = 0.0
@@ -232,7 +230,7 @@ def _box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, scale, tol, maxit, scr, d, q, 
     stop = tol * tol * bb
     it = 0
     while rr > stop and rz > 0.0 and it < maxit:
-        _box_apply(rows, wab, iz, wz, nl, scale, d, scr, q, lo, hi)
+        box_apply(rows, wab, iz, wz, nl, scale, d, scr, q, lo, hi)
         dq = 0.0
         for k in range(nl):
             dq += d[k] * q[k]
@@ -253,161 +251,3 @@ def _box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, scale, tol, maxit, scr, d, q, 
             d[k] = z[k] + beta * d[k]
         it += 1
     return it
-
-
-@nb.njit(**_JIT)
-def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LOC, W,
-                     GMAP, dims, nx, h3, tol, maxit, X, warm, force, torque, iters, nchunk):
-    """Marker forces that meet u = U_d at every marker of ``members`` to a relative residual
-    ``tol``: per particle and component the system (dV/h^3) W W^T x = U_d - W u (W the kernel
-    interpolation, W^T the spreading) by Jacobi-preconditioned conjugate gradients in the
-    particle's box, from the guess ``warm`` X (the same stage of the last step, rescaled); then
-    u += (dV/h^3) W^T x, and X holds x. GMAP[p, c, axis, i] maps box node i to the field's
-    index along the axis (-1 outside a wall). Writes the impulse per unit density. The
-    particles are shared in ``nchunk`` parts (the threads), each with its work arrays."""
-    d0, d1, d2 = dims[0], dims[1], dims[2]
-    nmax = 0
-    for m in range(members.shape[0]):
-        nmax = max(nmax, mk_start[members[m] + 1] - mk_start[members[m]])
-    nchunk = max(1, min(nchunk, members.shape[0]))
-    for t in prange(nchunk):
-        # work arrays once per thread's share: fresh ones per particle cost page faults
-        box = np.empty(d0 * d1 * d2)
-        scr = np.zeros(d0 * d1 * d2)
-        b = np.zeros(nmax)
-        x = np.zeros(nmax)
-        r = np.zeros(nmax)
-        d = np.zeros(nmax)
-        q = np.zeros(nmax)
-        z = np.zeros(nmax)
-        dg = np.zeros(nmax)
-        rows = np.empty((nmax, nx * nx), np.uint32)
-        wab = np.empty((nmax, nx * nx))
-        iz = np.empty((nmax, nx), np.uint32)
-        wz = np.empty((nmax, nx))
-        lo = np.empty(d0 * d1, np.int64)
-        hi = np.empty(d0 * d1, np.int64)
-        for m in range(t, members.shape[0], nchunk):
-            _one_particle(u, v, w, members[m], velocity, omega, mk_start, mk_dir, mk_r, mk_dv,
-                          LOC, W, GMAP, d0, d1, d2, nx, h3, tol, maxit, X, warm, force, torque,
-                          iters, box, scr, b, x, r, d, q, z, dg, rows, wab, iz, wz, lo, hi)
-
-
-@nb.njit(cache=True, nogil=True)
-def _one_particle(u, v, w, p, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LOC, W, GMAP,
-                  d0, d1, d2, nx, h3, tol, maxit, X, warm, force, torque, iters, box, scr, b, x,
-                  r, d, q, z, dg, rows, wab, iz, wz, lo, hi):
-    """force_markers_cg for particle p, with the work arrays given."""
-    n0, n1 = mk_start[p], mk_start[p + 1]
-    nl = n1 - n0
-    fs = np.zeros(3)
-    ts = np.zeros(3)
-    most = 0
-    scale = mk_dv[n0] / h3 if nl > 0 else 0.0  # one marker volume per particle
-    for c in range(3):
-        f = u if c == 0 else (v if c == 1 else w)
-        gx, gy, gz = GMAP[p, c, 0], GMAP[p, c, 1], GMAP[p, c, 2]
-        lo[:] = d2
-        hi[:] = -1
-        for k in range(nl):  # the tables first: they give the rows the kernels reach
-            l = n0 + k
-            dg[k] = scale * _table_row(LOC, W, l, c, nx, d1, d2, rows, wab, iz, wz, k, lo,
-                                       hi)
-        _rows(f, gx, gy, gz, d0, d1, d2, box, lo, hi, False)
-        for k in range(nl):
-            l = n0 + k
-            dd = dg[k]
-            rx, ry, rz = mk_r[l] * mk_dir[l, 0], mk_r[l] * mk_dir[l, 1], mk_r[l] * mk_dir[l, 2]
-            ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
-            dg[k] = 1.0 / dd if dd > 0.0 else 0.0  # a marker with no node inside: no force
-            b[k] = ud - _box_interp(box, rows, wab, iz, wz, k) if dd > 0.0 else 0.0
-            x[k] = warm * X[l, c] if dd > 0.0 else 0.0
-        bb = 0.0
-        for k in range(nl):
-            bb += b[k] * b[k]
-            r[k] = b[k]
-        if warm != 0.0:  # r = b - A x0
-            _box_apply(rows, wab, iz, wz, nl, scale, x, scr, q, lo, hi)
-            for k in range(nl):
-                r[k] -= q[k]
-        it = _box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, scale, tol, maxit, scr, d, q, z, lo,
-                      hi)
-        most = max(most, it)
-        for k in range(nl):
-            l = n0 + k
-            _box_spread(scr, rows, wab, iz, wz, k, scale * x[k])
-            rx, ry, rz = mk_r[l] * mk_dir[l, 0], mk_r[l] * mk_dir[l, 1], mk_r[l] * mk_dir[l, 2]
-            X[l, c] = x[k]
-            val = x[k] * mk_dv[l]
-            fs[c] += val
-            add_moment(ts, c, rx, ry, rz, val)
-        _rows(f, gx, gy, gz, d0, d1, d2, scr, lo, hi, True)
-    for e in range(3):
-        force[p, e] = fs[e]
-        torque[p, e] = ts[e]
-    iters[p] = most
-
-
-@nb.njit(**_JIT)
-def local_marker_solve(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, out):
-    """out = M_p^-1 bvec per particle p and component c, M_p = (dV/h^3) W W^T the marker system
-    of p alone in its local box (Jacobi-preconditioned CG to relative residual tol)."""
-    d1, d2 = dims[1], dims[2]
-    for p in prange(mk_start.shape[0] - 1):
-        n0, n1 = mk_start[p], mk_start[p + 1]
-        nl = n1 - n0
-        scr = np.zeros(dims[0] * d1 * d2)
-        x = np.zeros(nl)
-        r = np.zeros(nl)
-        d = np.zeros(nl)
-        q = np.zeros(nl)
-        z = np.zeros(nl)
-        dg = np.zeros(nl)
-        rows = np.empty((nl, nx * nx), np.uint32)
-        wab = np.empty((nl, nx * nx))
-        iz = np.empty((nl, nx), np.uint32)
-        wz = np.empty((nl, nx))
-        lo = np.full(dims[0] * d1, d2, np.int64)
-        hi = np.full(dims[0] * d1, -1, np.int64)
-        sc = scale[n0] if nl > 0 else 0.0
-        bb = 0.0
-        for k in range(nl):
-            dd = sc * _table_row(LOC, W, n0 + k, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi)
-            dg[k] = 1.0 / dd if dd > 0.0 else 0.0
-            r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
-            bb += r[k] * r[k]
-        _box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
-        for k in range(nl):
-            out[n0 + k] = x[k]
-
-
-@nb.njit(**_JIT)
-def spread_boxes(buf, c, members, mk_start, LOC, W, GMAP, dims, nx, vals, nchunk):
-    """buf += sum_l vals[l] delta_h(x - X_l) on component c's nodes for the markers of
-    ``members`` (particles whose boxes do not overlap: a colour group), each particle spread
-    into its box and the box added to buf once; ``nchunk`` parts in parallel."""
-    d0, d1, d2 = dims[0], dims[1], dims[2]
-    nmax = 0
-    for m in range(members.shape[0]):
-        nmax = max(nmax, mk_start[members[m] + 1] - mk_start[members[m]])
-    nchunk = max(1, min(nchunk, members.shape[0]))
-    for t in prange(nchunk):
-        scr = np.zeros(d0 * d1 * d2)
-        rows = np.empty((nmax, nx * nx), np.uint32)
-        wab = np.empty((nmax, nx * nx))
-        iz = np.empty((nmax, nx), np.uint32)
-        wz = np.empty((nmax, nx))
-        lo = np.empty(d0 * d1, np.int64)
-        hi = np.empty(d0 * d1, np.int64)
-        for m in range(t, members.shape[0], nchunk):
-            p = members[m]
-            n0, n1 = mk_start[p], mk_start[p + 1]
-            lo[:] = d2
-            hi[:] = -1
-            for k in range(n1 - n0):
-                _table_row(LOC, W, n0 + k, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi)
-            for k in range(n1 - n0):
-                if vals[n0 + k] != 0.0:
-                    _box_spread(scr, rows, wab, iz, wz, k, vals[n0 + k])
-            _rows(buf, GMAP[p, c, 0], GMAP[p, c, 1], GMAP[p, c, 2], d0, d1, d2, scr, lo, hi,
-                  True)
