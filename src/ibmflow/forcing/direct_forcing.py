@@ -23,8 +23,7 @@ from pydantic import Field
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.kernels import KERNELS, SUPPORT
-from ibmflow.forcing.marker_solve import (force_markers_cg, local_marker_solve,
-                                          lsc_marker_solve, spread_boxes)
+from ibmflow.forcing.marker_solve import force_markers_cg, marker_preconditioner, spread_boxes
 from ibmflow.forcing.markers import (force_markers, interp_component, marker_stencils,
                                      sphere_markers)
 
@@ -238,14 +237,10 @@ class DirectForcing(ForcingScheme):
             col = np.zeros(nm)
             for c in range(3):
                 col[:] = 0.0
-                if cn > 0.0:
-                    lsc_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start, self.LOC,
-                                     self.W, self.dims, nx, scale, PRECONDITIONER_TOLERANCE,
-                                     PRECONDITIONER_ITERATIONS, coef, col)
-                else:
-                    local_marker_solve(np.ascontiguousarray(rv[:, c]), c, self.mk_start,
-                                       self.LOC, self.W, self.dims, nx, scale,
-                                       PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, col)
+                marker_preconditioner(np.ascontiguousarray(rv[:, c]), c, self.mk_start,
+                                      self.LOC, self.W, self.dims, nx, scale,
+                                      PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, coef,
+                                      cn > 0.0, col)
                 out[:, c] = col
             return out
 

@@ -109,39 +109,6 @@ def _one_particle(u, v, w, p, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LO
 
 
 @nb.njit(**_JIT)
-def local_marker_solve(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, out):
-    """out = M_p^-1 bvec per particle p and component c, M_p = (dV/h^3) W W^T the marker system
-    of p alone in its local box (Jacobi-preconditioned CG to relative residual tol)."""
-    d1, d2 = dims[1], dims[2]
-    for p in prange(mk_start.shape[0] - 1):
-        n0, n1 = mk_start[p], mk_start[p + 1]
-        nl = n1 - n0
-        scr = np.zeros(dims[0] * d1 * d2)
-        x = np.zeros(nl)
-        r = np.zeros(nl)
-        d = np.zeros(nl)
-        q = np.zeros(nl)
-        z = np.zeros(nl)
-        dg = np.zeros(nl)
-        rows = np.empty((nl, nx * nx), np.uint32)
-        wab = np.empty((nl, nx * nx))
-        iz = np.empty((nl, nx), np.uint32)
-        wz = np.empty((nl, nx))
-        lo = np.full(dims[0] * d1, d2, np.int64)
-        hi = np.full(dims[0] * d1, -1, np.int64)
-        sc = scale[n0] if nl > 0 else 0.0
-        bb = 0.0
-        for k in range(nl):
-            dd = sc * table_row(LOC, W, n0 + k, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi)
-            dg[k] = 1.0 / dd if dd > 0.0 else 0.0
-            r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
-            bb += r[k] * r[k]
-        box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
-        for k in range(nl):
-            out[n0 + k] = x[k]
-
-
-@nb.njit(**_JIT)
 def spread_boxes(buf, c, members, mk_start, LOC, W, GMAP, dims, nx, vals, nchunk):
     """buf += sum_l vals[l] delta_h(x - X_l) on component c's nodes for the markers of
     ``members`` (particles whose boxes do not overlap: a colour group), each particle spread
@@ -195,18 +162,18 @@ def _box_helmholtz(g, out, d0, d1, d2, lo, hi, cx, cy, cz):
 
 
 @nb.njit(**_JIT)
-def lsc_marker_solve(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, coef, out):
-    """out = M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1 bvec per particle p and component c: the
-    least-squares commutator approximation of the inverse of the implicit marker operator
-    (dV/h^3) S H^-1 S^T (Elman 1999; Elman et al. 2006), with M_p = (dV/h^3) S_p S_p^T the
-    particle's own marker system (both solves as in ``local_marker_solve``) and H = 1 - nu' L
-    applied in the box (coef = nu' / h^2 per axis, zero beyond the box)."""
+def marker_preconditioner(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, coef, lsc, out):
+    """Per particle p and component c: with ``lsc``, out = M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1
+    bvec, the least-squares commutator approximation of the inverse of the implicit marker
+    operator (dV/h^3) S H^-1 S^T (Elman 1999; Elman et al. 2006), H = 1 - nu' L applied in the
+    box (coef = nu' / h^2 per axis, zero beyond the box); without, out = M_p^-1 bvec. M_p =
+    (dV/h^3) S_p S_p^T is the particle's own marker system in its box, each solve
+    Jacobi-preconditioned CG to relative residual tol in at most maxit iterations."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
     for p in prange(mk_start.shape[0] - 1):
         n0, n1 = mk_start[p], mk_start[p + 1]
         nl = n1 - n0
         scr = np.zeros(d0 * d1 * d2)
-        hg = np.zeros(d0 * d1 * d2)
         x = np.zeros(nl)
         r = np.zeros(nl)
         d = np.zeros(nl)
@@ -227,15 +194,17 @@ def lsc_marker_solve(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, coe
             r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
             bb += r[k] * r[k]
         box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
-        for k in range(nl):  # the middle: (dV/h^3) S H S^T x
-            box_spread(scr, rows, wab, iz, wz, k, sc * x[k])
-        _box_helmholtz(scr, hg, d0, d1, d2, lo, hi, coef[0], coef[1], coef[2])
-        bb = 0.0
-        for k in range(nl):
-            r[k] = box_interp(hg, rows, wab, iz, wz, k) if dg[k] > 0.0 else 0.0
-            bb += r[k] * r[k]
-            x[k] = 0.0
-        scr[:] = 0.0
-        box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
+        if lsc:
+            hg = np.zeros(d0 * d1 * d2)
+            for k in range(nl):  # the middle: (dV/h^3) S H S^T x
+                box_spread(scr, rows, wab, iz, wz, k, sc * x[k])
+            _box_helmholtz(scr, hg, d0, d1, d2, lo, hi, coef[0], coef[1], coef[2])
+            bb = 0.0
+            for k in range(nl):
+                r[k] = box_interp(hg, rows, wab, iz, wz, k) if dg[k] > 0.0 else 0.0
+                bb += r[k] * r[k]
+                x[k] = 0.0
+            scr[:] = 0.0
+            box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
         for k in range(nl):
             out[n0 + k] = x[k]
