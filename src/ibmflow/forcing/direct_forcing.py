@@ -227,6 +227,7 @@ class DirectForcing(ForcingScheme):
             return float(np.sum(dvol * a * b))
 
         coef = np.array([cn / sp**2 for sp in g.spacing])
+        threads = numba.get_num_threads()
 
         def precond(rv):
             # per particle, the least-squares commutator M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1
@@ -240,7 +241,7 @@ class DirectForcing(ForcingScheme):
                 marker_preconditioner(np.ascontiguousarray(rv[:, c]), c, self.mk_start,
                                       self.LOC, self.W, self.dims, nx, scale,
                                       PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, coef,
-                                      cn > 0.0, col)
+                                      cn > 0.0, col, threads)
                 out[:, c] = col
             return out
 
@@ -265,7 +266,6 @@ class DirectForcing(ForcingScheme):
                 return z0 - sum(Zk * y[owner, k][:, None] for k, Zk in enumerate(Z))
 
         col = np.empty(nm)
-        threads = numba.get_num_threads()
 
         def apply_a(d):
             # S P H^-1 P S^T d: spread, its divergence-free part, the implicit viscous

@@ -15,6 +15,28 @@ from ibmflow.forcing.marker_box import (box_apply, box_interp, box_pcg, box_rows
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
 
+@nb.njit(cache=True, nogil=True)
+def _work(nmax, nbox, nrows, nx):
+    """A thread's work arrays for marker systems of up to nmax markers in boxes of nbox nodes
+    and nrows rows (allocated once per thread: fresh ones per particle cost page faults):
+    box, scratch box, seven marker vectors, the kernel tables and the row spans. The boxes start
+    at zero: a kernel node outside a wall (weight 0) reads offset 0, which no row span may
+    cover, and 0 times a stale NaN would not be 0."""
+    return (np.zeros(nbox), np.zeros(nbox), np.zeros((7, nmax)),
+            np.empty((nmax, nx * nx), np.uint32), np.empty((nmax, nx * nx)),
+            np.empty((nmax, nx), np.uint32), np.empty((nmax, nx)),
+            np.empty(nrows, np.int64), np.empty(nrows, np.int64))
+
+
+@nb.njit(cache=True, nogil=True)
+def _largest(members, mk_start):
+    """The most markers any particle of ``members`` has."""
+    nmax = 0
+    for m in range(members.shape[0]):
+        nmax = max(nmax, mk_start[members[m] + 1] - mk_start[members[m]])
+    return nmax
+
+
 @nb.njit(**_JIT)
 def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LOC, W,
                      GMAP, dims, nx, h3, tol, maxit, X, warm, force, torque, iters, nchunk):
@@ -26,27 +48,11 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
     index along the axis (-1 outside a wall). Writes the impulse per unit density. The
     particles are shared in ``nchunk`` parts (the threads), each with its work arrays."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    nmax = 0
-    for m in range(members.shape[0]):
-        nmax = max(nmax, mk_start[members[m] + 1] - mk_start[members[m]])
+    nmax = _largest(members, mk_start)
     nchunk = max(1, min(nchunk, members.shape[0]))
     for t in prange(nchunk):
-        # work arrays once per thread's share: fresh ones per particle cost page faults
-        box = np.empty(d0 * d1 * d2)
-        scr = np.zeros(d0 * d1 * d2)
-        b = np.zeros(nmax)
-        x = np.zeros(nmax)
-        r = np.zeros(nmax)
-        d = np.zeros(nmax)
-        q = np.zeros(nmax)
-        z = np.zeros(nmax)
-        dg = np.zeros(nmax)
-        rows = np.empty((nmax, nx * nx), np.uint32)
-        wab = np.empty((nmax, nx * nx))
-        iz = np.empty((nmax, nx), np.uint32)
-        wz = np.empty((nmax, nx))
-        lo = np.empty(d0 * d1, np.int64)
-        hi = np.empty(d0 * d1, np.int64)
+        box, scr, V, rows, wab, iz, wz, lo, hi = _work(nmax, d0 * d1 * d2, d0 * d1, nx)
+        b, x, r, d, q, z, dg = V[0], V[1], V[2], V[3], V[4], V[5], V[6]
         for m in range(t, members.shape[0], nchunk):
             _one_particle(u, v, w, members[m], velocity, omega, mk_start, mk_dir, mk_r, mk_dv,
                           LOC, W, GMAP, d0, d1, d2, nx, h3, tol, maxit, X, warm, force, torque,
@@ -114,18 +120,10 @@ def spread_boxes(buf, c, members, mk_start, LOC, W, GMAP, dims, nx, vals, nchunk
     ``members`` (particles whose boxes do not overlap: a colour group), each particle spread
     into its box and the box added to buf once; ``nchunk`` parts in parallel."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    nmax = 0
-    for m in range(members.shape[0]):
-        nmax = max(nmax, mk_start[members[m] + 1] - mk_start[members[m]])
+    nmax = _largest(members, mk_start)
     nchunk = max(1, min(nchunk, members.shape[0]))
     for t in prange(nchunk):
-        scr = np.zeros(d0 * d1 * d2)
-        rows = np.empty((nmax, nx * nx), np.uint32)
-        wab = np.empty((nmax, nx * nx))
-        iz = np.empty((nmax, nx), np.uint32)
-        wz = np.empty((nmax, nx))
-        lo = np.empty(d0 * d1, np.int64)
-        hi = np.empty(d0 * d1, np.int64)
+        _, scr, _, rows, wab, iz, wz, lo, hi = _work(nmax, d0 * d1 * d2, d0 * d1, nx)
         for m in range(t, members.shape[0], nchunk):
             p = members[m]
             n0, n1 = mk_start[p], mk_start[p + 1]
@@ -162,7 +160,8 @@ def _box_helmholtz(g, out, d0, d1, d2, lo, hi, cx, cy, cz):
 
 
 @nb.njit(**_JIT)
-def marker_preconditioner(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, coef, lsc, out):
+def marker_preconditioner(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit, coef, lsc, out,
+                          nchunk):
     """Per particle p and component c: with ``lsc``, out = M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1
     bvec, the least-squares commutator approximation of the inverse of the implicit marker
     operator (dV/h^3) S H^-1 S^T (Elman 1999; Elman et al. 2006), H = 1 - nu' L applied in the
@@ -170,41 +169,44 @@ def marker_preconditioner(bvec, c, mk_start, LOC, W, dims, nx, scale, tol, maxit
     (dV/h^3) S_p S_p^T is the particle's own marker system in its box, each solve
     Jacobi-preconditioned CG to relative residual tol in at most maxit iterations."""
     d0, d1, d2 = dims[0], dims[1], dims[2]
-    for p in prange(mk_start.shape[0] - 1):
-        n0, n1 = mk_start[p], mk_start[p + 1]
-        nl = n1 - n0
-        scr = np.zeros(d0 * d1 * d2)
-        x = np.zeros(nl)
-        r = np.zeros(nl)
-        d = np.zeros(nl)
-        q = np.zeros(nl)
-        z = np.zeros(nl)
-        dg = np.zeros(nl)
-        rows = np.empty((nl, nx * nx), np.uint32)
-        wab = np.empty((nl, nx * nx))
-        iz = np.empty((nl, nx), np.uint32)
-        wz = np.empty((nl, nx))
-        lo = np.full(d0 * d1, d2, np.int64)
-        hi = np.full(d0 * d1, -1, np.int64)
-        sc = scale[n0] if nl > 0 else 0.0
+    n = mk_start.shape[0] - 1
+    nmax = _largest(np.arange(n), mk_start)
+    nchunk = max(1, min(nchunk, n))
+    for t in prange(nchunk):
+        hg, scr, V, rows, wab, iz, wz, lo, hi = _work(nmax, d0 * d1 * d2, d0 * d1, nx)
+        x, r, d, q, z, dg = V[0], V[1], V[2], V[3], V[4], V[5]
+        for p in range(t, n, nchunk):
+            _precondition(bvec, c, p, mk_start, LOC, W, d0, d1, d2, nx, scale, tol, maxit, coef,
+                          lsc, out, hg, scr, x, r, d, q, z, dg, rows, wab, iz, wz, lo, hi)
+
+
+@nb.njit(cache=True, nogil=True)
+def _precondition(bvec, c, p, mk_start, LOC, W, d0, d1, d2, nx, scale, tol, maxit, coef, lsc,
+                  out, hg, scr, x, r, d, q, z, dg, rows, wab, iz, wz, lo, hi):
+    """marker_preconditioner for particle p, with a thread's work arrays (scr zero in and out)."""
+    n0, n1 = mk_start[p], mk_start[p + 1]
+    nl = n1 - n0
+    lo[:] = d2
+    hi[:] = -1
+    x[:] = 0.0
+    sc = scale[n0] if nl > 0 else 0.0
+    bb = 0.0
+    for k in range(nl):
+        dd = sc * table_row(LOC, W, n0 + k, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi)
+        dg[k] = 1.0 / dd if dd > 0.0 else 0.0
+        r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
+        bb += r[k] * r[k]
+    box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
+    if lsc:
+        for k in range(nl):  # the middle: (dV/h^3) S H S^T x
+            box_spread(scr, rows, wab, iz, wz, k, sc * x[k])
+        _box_helmholtz(scr, hg, d0, d1, d2, lo, hi, coef[0], coef[1], coef[2])
         bb = 0.0
         for k in range(nl):
-            dd = sc * table_row(LOC, W, n0 + k, c, nx, d1, d2, rows, wab, iz, wz, k, lo, hi)
-            dg[k] = 1.0 / dd if dd > 0.0 else 0.0
-            r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
+            r[k] = box_interp(hg, rows, wab, iz, wz, k) if dg[k] > 0.0 else 0.0
             bb += r[k] * r[k]
+            x[k] = 0.0
+        scr[:] = 0.0
         box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
-        if lsc:
-            hg = np.zeros(d0 * d1 * d2)
-            for k in range(nl):  # the middle: (dV/h^3) S H S^T x
-                box_spread(scr, rows, wab, iz, wz, k, sc * x[k])
-            _box_helmholtz(scr, hg, d0, d1, d2, lo, hi, coef[0], coef[1], coef[2])
-            bb = 0.0
-            for k in range(nl):
-                r[k] = box_interp(hg, rows, wab, iz, wz, k) if dg[k] > 0.0 else 0.0
-                bb += r[k] * r[k]
-                x[k] = 0.0
-            scr[:] = 0.0
-            box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
-        for k in range(nl):
-            out[n0 + k] = x[k]
+    for k in range(nl):
+        out[n0 + k] = x[k]
