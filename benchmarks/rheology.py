@@ -10,11 +10,12 @@ would take. Run it on a quiet machine, one process at a time:
 
     python benchmarks/rheology.py [--cells 120] [--steps 5] [--rates 2500,100] [--threads 1,2]
         [--forcing volume_fraction] [--viscous explicit] [--dt-factor F]
-        [--viscous-tolerance T]
+        [--viscous-tolerance T] [--scheme euler]
 
 With ``--viscous crank_nicolson --forcing direct_forcing`` the step may pass the explicit viscous
 limit: ``dt: auto`` then sets it (advective CFL, the particles' surface speed), or
-``--dt-factor F`` sets F times the explicit limit.
+``--dt-factor F`` sets F times the explicit limit; ``--scheme euler`` takes one implicit stage
+per step instead of RK3's three.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ SCENE = {
 
 
 def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscous: str = "explicit",
-         factor: float = 0.0, tolerance: float = 0.0) -> dict:
+         factor: float = 0.0, tolerance: float = 0.0, scheme: str = "rk3") -> dict:
     import copy
 
     from ibmflow.config.loader import load_scene
@@ -64,18 +65,19 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscou
         data["forcing"]["viscous_tolerance"] = tolerance
     data["time"]["steps"] = steps + 2
     data["time"]["viscous"] = viscous
+    data["time"]["scheme"] = scheme
     sim = Simulation(load_scene(data), threads)
     if factor > 0:
         data["time"]["dt"] = factor * sim.viscous_limit
         sim = Simulation(load_scene(data), threads)
     for _ in range(2):  # kernels loaded, neighbour lists built
         sim.step()
-    scheme = getattr(sim.forcing, "scheme", None)
+    marker = getattr(sim.forcing, "scheme", None)
     iterations = []
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step()
-        iterations.append(getattr(scheme, "last_iterations", 0))
+        iterations.append(getattr(marker, "last_iterations", 0))
     per_step = (time.perf_counter() - t0) / steps
     per_strain = 1.0 / (rate * sim.dt)
     return {"dt": sim.dt, "limit": sim.dt_limit, "s_per_step": per_step,
@@ -97,23 +99,25 @@ def main() -> None:
                     help="dt as a multiple of the explicit viscous limit (default: dt auto)")
     ap.add_argument("--viscous-tolerance", type=float, default=0.0,
                     help="direct_forcing's viscous_tolerance (default: the scheme's)")
+    ap.add_argument("--scheme", default="rk3", choices=["rk3", "euler"],
+                    help="time.scheme (euler: one implicit stage per step)")
     ap.add_argument("--child", nargs=3, metavar=("RATE", "THREADS", "FORCING"),
                     help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:  # one configuration per process: the thread count is set before numba starts
         r = _one(a.cells, float(a.child[0]), a.steps, int(a.child[1]), a.child[2], a.viscous,
-                 a.dt_factor, a.viscous_tolerance)
+                 a.dt_factor, a.viscous_tolerance, a.scheme)
         print(json.dumps(r))
         return
     print(f"seed rheology, dispersed (400 spheres, phi 0.121), {a.cells}^3 cells, "
-          f"{a.forcing}, viscous {a.viscous}; load average {os.getloadavg()[0]:.2f}")
+          f"{a.forcing}, viscous {a.viscous}, scheme {a.scheme}; load average {os.getloadavg()[0]:.2f}")
     for rate in (float(x) for x in a.rates.split(",")):
         for threads in (int(x) for x in a.threads.split(",")):
             env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
             out = subprocess.run([sys.executable, __file__, "--cells", str(a.cells), "--steps",
                                   str(a.steps), "--viscous", a.viscous, "--dt-factor",
                                   str(a.dt_factor), "--viscous-tolerance",
-                                  str(a.viscous_tolerance), "--child", str(rate), str(threads),
+                                  str(a.viscous_tolerance), "--scheme", a.scheme, "--child", str(rate), str(threads),
                                   a.forcing],
                                  capture_output=True, text=True, env=env)
             if out.returncode != 0:

@@ -33,25 +33,33 @@ def test_fixed_sphere_drag_at_10_and_100_times_the_explicit_viscous_limit():
     times too low past the limit."""
     k_explicit, _, sim = _drag([])
     limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
-    for mode, factor in (("crank_nicolson", 10), ("crank_nicolson", 100), ("backward_euler", 100)):
-        k, summary, _ = _drag([f"time.viscous={mode}", f"time.dt={factor * 0.9 * limit}"])
+    for mode, factor, scheme in (("crank_nicolson", 10, "rk3"), ("crank_nicolson", 100, "rk3"),
+                                 ("backward_euler", 100, "rk3"), ("crank_nicolson", 100, "euler")):
+        k, summary, _ = _drag([f"time.viscous={mode}", f"time.dt={factor * 0.9 * limit}",
+                               f"time.scheme={scheme}"])
         assert k == pytest.approx(k_explicit, rel=0.01), (mode, factor, k, k_explicit)
         assert summary["steps"] < 1500 / factor  # the large step is taken
 
 
 def test_dt_auto_steps_past_the_viscous_limit_and_says_what_set_it():
-    """dt: auto past the explicit limit: the advective CFL number, at most LARGE_DT_AUTO times
-    the explicit limit (where the marker solve is verified), and the summary says which."""
-    from ibmflow.timestep import LARGE_DT_AUTO
-
-    limit = None
-    for speed, says in ((1.0, "advective CFL"), (1e-4, "implicit marker solve limit")):
+    """dt: auto past the explicit limit: the advective CFL number (no bound in multiples of the
+    explicit limit: mu_r within 0.3 % up to CFL 0.9, docs/forcing.md), and the summary says
+    which limit set it; one IMEX Euler stage (time.scheme: euler) at a cell Reynolds number
+    u h / nu of 600 is held to its advection bound 2 nu / |u|^2 instead."""
+    for speed, factor in ((1.0, 10), (1e-4, 1e5)):
         sets = ["time.viscous=crank_nicolson", "time.end=1e6", f"driving.value={speed}"]
         sim = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + sets), 1)
         limit = viscous_dt_limit(sim.grid, sim.scene.fluid.nu)
         dt = sim.choose_dt()
-        assert sim.dt_limit == says
-        assert 10 * limit < dt <= LARGE_DT_AUTO * limit * (1 + 1e-12)
+        assert sim.dt_limit == "advective CFL"
+        assert factor * limit < dt
+    euler = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + [
+        "time.viscous=crank_nicolson", "time.scheme=euler", "time.end=1e6", "driving.value=1.0",
+        "fluid.viscosity=1e-4"]), 1)
+    dt = euler.choose_dt()
+    assert euler.dt_limit == "forward-Euler advection bound"
+    # cfl x 2 nu / |u|^2, the driving's velocity scale 2.5 u_bulk bounding each component
+    assert dt == pytest.approx(0.9 * 2 * 1e-4 / (3 * 2.5**2), rel=1e-12)
     held = Simulation(load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + [
         "time.viscous=explicit", "time.end=100"]), 1)
     held.choose_dt()
@@ -100,11 +108,12 @@ def test_free_sphere_in_couette_flow_at_many_relaxation_times(ratio, dem):
     assert np.linalg.norm(w["velocity"]["mean"]) < 0.01 * 0.075
 
 
-def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1, run=True):
+def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1, run=True,
+                scheme="rk3", rate=2500.0):
     """The seed's glass spheres (d = 1 um, 2.5 g/cm^3, ch. 6) at random (seed 0), at least
-    0.6 h from the walls, in water-glycerol (0.996 g/cm^3, 8.5 mPa s) sheared at 2500 1/s,
+    0.6 h from the walls, in water-glycerol (0.996 g/cm^3, 8.5 mPa s) sheared at ``rate``,
     spring-dashpot and van der Waals as in the seed, 5 cells per diameter."""
-    u = 2500.0 * box / 2
+    u = rate * box / 2
     gap = 0.6 * box / cells
     scene = {
         "name": "suspension",
@@ -124,12 +133,13 @@ def _suspension(mode, factor, end, count=6, box=3e-6, cells=15, threads=1, run=T
             {"kind": "van_der_waals", "hamaker": 1.0e-22, "cutoff": "0.4 nm",
              "outer_range": "20 nm"}],
         "time": {"end": end, "dt": "auto", "cfl": 0.9, "viscous": "explicit"},
+        "dem": {"max_substeps": 10**6},
         "averaging": {"start": end / 2},
         "reference": {"kind": "shear_rheology"},
     }
     sim = Simulation(load_scene(scene), threads)
     if mode != "explicit":
-        scene["time"].update(viscous=mode, dt=factor * 0.9 * sim.viscous_limit)
+        scene["time"].update(viscous=mode, dt=factor * 0.9 * sim.viscous_limit, scheme=scheme)
         sim = Simulation(load_scene(scene), threads)
     if not run:
         return None, sim
@@ -156,6 +166,38 @@ def test_sheared_suspension_past_the_viscous_limit_keeps_its_viscosity(factor,
     assert sim.step_count < 1300 / factor
     assert ref["mu_r"] == pytest.approx(explicit_suspension["mu_r"], rel=0.005)
     assert ref["mu_r_std"] < 0.005 * ref["mu_r"]
+
+
+@pytest.mark.parametrize("rate, factors", [
+    (2500.0, (3e3, 3e4)),
+    pytest.param(100.0, (3e3, 3e5), marks=pytest.mark.slow)])
+def test_steps_up_to_the_advective_cfl_keep_the_viscosity_over_a_strain_window(rate, factors):
+    """The 6-sphere suspension sheared to a strain of 1, mu_r over strains 0.5-1: one IMEX Euler
+    stage per step (time.scheme: euler, Crank–Nicolson) at 3 x 10^4 x 0.9 of the explicit
+    viscous limit (2500 1/s, advective CFL 0.5, 15 steps) or 3 x 10^5 x (100 1/s, CFL 0.35,
+    38 steps) gives the 3000 x answer within 0.5 % (measured +0.27 % and -0.01 %; RK3's three
+    stages give the same within 0.1 %). Large steps skip the start-up (the box's viscous time
+    is about 1 us), so the window starts well after it."""
+    end = 4e-4 * 2500.0 / rate
+    mu = []
+    for factor in factors:
+        ref, sim = _suspension("crank_nicolson", factor, end, scheme="euler", rate=rate,
+                               threads=2)
+        assert sim.step_count < 1.1 * end / (factor * 0.9 * sim.viscous_limit) + 2
+        mu.append(ref["mu_r"])
+    assert mu[1] == pytest.approx(mu[0], rel=0.005), mu
+
+
+def test_the_one_stage_step_refuses_what_it_cannot_take():
+    """time.scheme: euler needs an implicit viscous term, and a forcing inside the implicit
+    solve; otherwise the scene is refused, naming the field and why."""
+    for sets, says in ((["time.scheme=euler"], "stable only with the viscous term implicit"),
+                       (["time.scheme=euler", "time.viscous=crank_nicolson",
+                         "forcing.kind=volume_fraction"], "forces the fluid outside")):
+        with pytest.raises(ConfigError) as exc:
+            load_scene(EXAMPLES / "zick_homsy.yaml", ZH[:1] + sets)
+        msg = dict(exc.value.errors)["time.scheme"]
+        assert says in msg, msg
 
 
 def test_the_marker_solve_converges_at_1000_times_the_viscous_limit():

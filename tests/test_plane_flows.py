@@ -8,9 +8,16 @@ from ibmflow.fluid.analytic import plane_poiseuille
 from ibmflow.simulation import Simulation
 
 
-@pytest.mark.parametrize("viscous", ["explicit", "crank_nicolson"])
-def test_plane_couette_exact(example, viscous):
-    scene = load_scene(example("plane_couette.yaml"), [f"time.viscous={viscous}", "time.end=1.0"])
+# (time.scheme: euler with crank_nicolson has the same steady states, but its stiffest modes
+# decay by 1 - 4/(nu lambda dt) per step, about 12 x slower than RK3's three CN stages)
+SCHEMES = [("rk3", "explicit"), ("rk3", "crank_nicolson"), ("euler", "backward_euler")]
+
+
+@pytest.mark.parametrize("scheme, viscous", SCHEMES)
+def test_plane_couette_exact(example, scheme, viscous):
+    """The one-stage IMEX Euler step (``time.scheme: euler``) has the same steady states."""
+    scene = load_scene(example("plane_couette.yaml"), [f"time.viscous={viscous}", "time.end=1.0",
+                                                       f"time.scheme={scheme}"])
     sim = Simulation(scene)
     summary = sim.run()
     assert summary["stop_reason"] == "steady"
@@ -19,14 +26,14 @@ def test_plane_couette_exact(example, viscous):
     assert summary["diagnostics"]["reference"]["error"] < 1e-10
 
 
-def poiseuille(n, viscous="explicit"):
+def poiseuille(n, viscous="explicit", scheme="rk3"):
     scene = load_scene({
         "domain": {"lengths": [1e-6, 1e-6, 8e-6], "cells": [2, 2, n],
                    "boundaries": {"z": "wall"}},
         "fluid": {"density": 1000.0, "viscosity": 1e-3},
         "driving": {"kind": "pressure_gradient", "axis": "x", "value": 1e6},
         "reference": {"kind": "plane_poiseuille"},
-        "time": {"end": 1.0, "steady_tolerance": 1e-13, "viscous": viscous},
+        "time": {"end": 1.0, "steady_tolerance": 1e-13, "viscous": viscous, "scheme": scheme},
     })
     sim = Simulation(scene)
     summary = sim.run()
@@ -34,8 +41,8 @@ def poiseuille(n, viscous="explicit"):
     return sim, summary["diagnostics"]["reference"]["error"]
 
 
-@pytest.mark.parametrize("viscous", ["explicit", "crank_nicolson"])
-def test_plane_poiseuille_steady_state(viscous):
+@pytest.mark.parametrize("scheme, viscous", SCHEMES)
+def test_plane_poiseuille_steady_state(scheme, viscous):
     """The discrete steady state is the parabola shifted by G h^2 / (8 mu).
 
     The second-order wall closure u_ghost = -u_1 is exact for linear profiles only; for the
@@ -44,7 +51,7 @@ def test_plane_poiseuille_steady_state(viscous):
     solver must reach that state to round-off, and the error against the exact parabola must
     fall as h^2.
     """
-    sim, _ = poiseuille(16, viscous)
+    sim, _ = poiseuille(16, viscous, scheme)
     g = sim.grid
     z = g.centres(2)[1:-1]
     G, mu, h = 1e6, 1e-3, g.spacing[2]

@@ -13,7 +13,6 @@ from ibmflow.fluid import operators as ops
 from ibmflow.fluid.timestepper import RK3_IMAG_BOUND
 from ibmflow.output.guard import scan as guard_scan
 from ibmflow.state import LastGood, state_views
-from ibmflow.timestep import LARGE_DT_AUTO
 
 
 class InstabilityError(RuntimeError):
@@ -70,8 +69,8 @@ class StabilityGuard:
         if failed is not None and failed():
             ratio = sim.dt / sim.viscous_limit
             self.fail("marker solve", f"{failed()} at dt = {sim.dt:.4g} s, {ratio:.3g} x the "
-                                      f"explicit viscous limit; lower time.dt or use dt: auto "
-                                      f"(at most {LARGE_DT_AUTO:g} x that limit)")
+                                      f"explicit viscous limit; lower time.dt (time.cfl with "
+                                      f"dt: auto)")
         speeds, div, finite = guard_scan(sim.fluid.velocity, sim.grid.spacing)
         if not finite:
             self.fail("velocity", "non-finite velocity", where=self.where_nonfinite())

@@ -266,4 +266,15 @@ class Simulation:
             "ns_per_cell_step": cost,
             "ns_per_cell_step_note": "stepping time after the first step (which loads or compiles kernels)",
             "diagnostics": self.diagnostics(),
+            **self._solve_summary(),
         }
+
+    def _solve_summary(self) -> dict:
+        """The implicit marker solve's iterations and worst residual over the run (this
+        process's steps), where the scene has one."""
+        stats = getattr(getattr(self.forcing, "scheme", None), "solve_stats", None)
+        if not stats or not stats[0]:
+            return {}
+        n, total, most, worst = stats
+        return {"marker_solve": {"stages": n, "iterations_mean": total / n,
+                                 "iterations_max": most, "residual_max": worst}}

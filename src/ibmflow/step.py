@@ -1,7 +1,7 @@
 """One time step of a particle-laden scene, in the order it takes (docs/solver.md, README
 "Architecture").
 
-The fluid's three low-storage RK3 stages (``FluidSolver``) each predict, solve the implicit part of
+The fluid's stages (three low-storage RK3 ones, or one IMEX Euler stage; ``FluidSolver``) each predict, solve the implicit part of
 the viscous term where the scene has one, and project; the forcing scheme acts on the predicted
 velocity (direct forcing, ghost cell) or on the projected one (volume fraction). The impulses of
 the step then give the hydrodynamic force and torque, and the particles move: by Newton–Euler in
@@ -25,7 +25,7 @@ def advance(m: "Model", dt: float) -> None:
         before = coupling is not None and coupling.before_projection
         after = coupling is not None and not before
         fluid.begin_step(incremental=before and coupling.incremental)
-        for stage in range(3):
+        for stage in range(len(fluid.stages)):
             adt = fluid.predict(stage, dt)  # advection, explicit diffusion, driving
             fluid.implicit_viscous()  # Crank–Nicolson or backward Euler only
             if before:

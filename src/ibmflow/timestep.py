@@ -11,10 +11,10 @@ import numpy as np
 from ibmflow.fluid.timestepper import RK3_IMAG_BOUND, viscous_dt_limit
 from ibmflow.particles.state import FIXED
 
-# dt: auto with particles inside an implicit viscous solve: at most this many times the explicit
-# viscous limit, as far as it is verified (a sheared suspension's viscosity within 0.2 % of the
-# explicit-dt one at 1000x and 3000x, 3.3 % above it at 10^4 x; docs/forcing.md)
-LARGE_DT_AUTO = 1000.0
+# dt: auto with particles inside an implicit viscous solve takes the advective CFL number and the
+# particles' own rates, with no bound in multiples of the explicit viscous limit: sheared
+# suspensions gave mu_r within 0.3 % of the 10^3 x value up to 9 x 10^5 x (CFL 0.9), at 2500
+# and 100 1/s, over windows after the start-up (docs/forcing.md)
 
 
 class TimeStepControl:
@@ -75,9 +75,13 @@ class TimeStepControl:
             # and the distance their acceleration covers in a step (a sphere settling from rest)
             rate = max(rate, _particle_rate(sim, min(h)))
         dt, why = (t.cfl * RK3_IMAG_BOUND / rate, "advective CFL") if rate > 0 else (math.inf, "")
-        if not self.held_viscous and coupling is not None and LARGE_DT_AUTO * self.viscous_limit < dt:
-            # particles inside the implicit solve: as far past the explicit limit as verified
-            dt, why = LARGE_DT_AUTO * self.viscous_limit, "implicit marker solve limit"
+        if t.scheme == "euler":
+            # forward-Euler advection (central) with theta >= 1/2 implicit diffusion: each Fourier
+            # mode keeps |g| <= 1 when (omega dt)^2 <= 2 nu lambda dt, i.e. dt <= 2 nu / |u|^2
+            # (Cauchy-Schwarz over the axes; frozen-coefficient analysis)
+            speed2 = sum(max(s, self.velocity_scale) ** 2 for s in speeds)
+            if speed2 > 0 and t.cfl * 2.0 * sim.fluid.nu / speed2 < dt:
+                dt, why = t.cfl * 2.0 * sim.fluid.nu / speed2, "forward-Euler advection bound"
         if self.held_viscous and t.cfl * self.viscous_limit < dt:
             dt, why = t.cfl * self.viscous_limit, "explicit viscous limit"
         if t.dt_max is not None and t.dt_max < dt:

@@ -122,6 +122,18 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
                                           f"viscous limit of this grid, up to which {t.viscous} "
                                           f"with particles is accurate here: {why}; lower dt or "
                                           f"use dt: auto"))
+        if t.scheme == "euler" and t.viscous == "explicit":
+            errors.append(("time.scheme", "euler takes advection forward Euler, stable only with "
+                                          "the viscous term implicit: set time.viscous: "
+                                          "crank_nicolson or backward_euler, or scheme: rk3"))
+        elif t.scheme == "euler" and particles is not None and forcing is not None:
+            from ibmflow.forcing.base import large_dt_refusal
+
+            why = large_dt_refusal(scene)
+            if why:
+                errors.append(("time.scheme", f"euler is for steps far past the explicit viscous "
+                                              f"limit, which this forcing cannot take: {why}; "
+                                              f"use scheme: rk3"))
         if t.viscous == "explicit" and t.dt != "auto" and t.dt > limit:
             errors.append(("time.dt", f"dt = {t.dt:.4g} s exceeds the explicit viscous stability "
                                       f"limit {limit:.4g} s of RK3 on this grid "

@@ -158,6 +158,11 @@ class TimeConfig(Model):
                                 "crank_nicolson (second order; its stiffest modes decay slowly, "
                                 "alternating, past the explicit limit) or backward_euler (first "
                                 "order, L-stable: they decay at once; the same steady states)")
+    scheme: Literal["rk3", "euler"] = Field(
+        "rk3", description="rk3: three Runge–Kutta stages per step; euler: one stage, advection "
+                           "forward Euler and the viscous term implicit over the step (needs "
+                           "viscous crank_nicolson or backward_euler): a third of the implicit "
+                           "solves, for Stokes-regime scenes far past the explicit viscous limit")
     steady_tolerance: Annotated[float, Field(gt=0)] | None = Field(
         None, description="stop when max|du/dt| * T_visc / max|u| falls below this "
                           "(T_visc = l^2/nu, l the smallest distance between walls, else the smallest box length)")

@@ -4,7 +4,11 @@ Each step is three low-storage Runge–Kutta stages (Wray 1990; Spalart, Moser &
 gamma = 8/15, 5/12, 3/4, zeta = 0, -17/60, -5/12, alpha = gamma + zeta), each followed by a pressure
 projection (Chorin 1968): predictor without pressure, Poisson equation for the pressure, correction.
 Diffusion is explicit inside the RK stages, or Crank–Nicolson over each stage with a direct
-Helmholtz solve. Driving is a constant pressure gradient or a constant flow rate (the mean
+Helmholtz solve. ``scheme="euler"`` takes one stage instead (gamma = 1, zeta = 0): advection
+forward Euler, the viscous term implicit over the whole step (the first-order IMEX Euler step of
+Ascher, Ruuth & Wetton 1995), for Stokes-regime scenes stepped far past the explicit viscous
+limit, where the three stages would solve the same quasi-steady problem three times.
+Driving is a constant pressure gradient or a constant flow rate (the mean
 pressure gradient of the last step drives the predictor; a uniform correction after each
 projection restores the flow rate and updates that gradient).
 Pressure and driving are kinematic (divided by the density) inside the solver.
@@ -23,6 +27,7 @@ from ibmflow.grid import Grid
 
 RK3_GAMMA = (8.0 / 15.0, 5.0 / 12.0, 3.0 / 4.0)
 RK3_ZETA = (0.0, -17.0 / 60.0, -5.0 / 12.0)
+STAGES = {"rk3": tuple(zip(RK3_GAMMA, RK3_ZETA)), "euler": ((1.0, 0.0),)}
 RK3_STAGE_UNITS = (8, 2, 5)  # (gamma + zeta) of each stage in fifteenths of dt
 # Stability bounds of any 3-stage third-order RK: real axis |z| <= 2.5127, imaginary |z| <= sqrt(3).
 RK3_REAL_BOUND = 2.5127453266183286
@@ -53,9 +58,13 @@ VISCOUS_THETA = {"explicit": 0.0, "crank_nicolson": 0.5, "backward_euler": 1.0}
 
 class FluidSolver:
     def __init__(self, grid: Grid, nu: float, viscous: str = "explicit", drive: Drive = Drive(),
-                 workers: int = 1):
+                 workers: int = 1, scheme: str = "rk3"):
         if viscous not in VISCOUS_THETA:
             raise ValueError(f"viscous must be one of {', '.join(VISCOUS_THETA)}, got {viscous!r}")
+        if scheme not in STAGES or (scheme == "euler" and viscous == "explicit"):
+            raise ValueError(f"scheme must be rk3, or euler with an implicit viscous term; got "
+                             f"{scheme!r} with viscous {viscous!r}")
+        self.stages = STAGES[scheme]  # (gamma, zeta) of each stage
         self.grid = grid
         self.nu = nu
         self.viscous = viscous
@@ -100,7 +109,7 @@ class FluidSolver:
         """One step of the bare flow (with particles, ``ibmflow.step.advance`` takes the same
         stages with the forcing between them)."""
         self.begin_step()
-        for stage in range(3):
+        for stage in range(len(self.stages)):
             adt = self.predict(stage, dt)
             self.implicit_viscous()
             self.project(adt)
@@ -118,7 +127,7 @@ class FluidSolver:
         dxi, dyi, dzi = (1.0 / h for h in g.spacing)
         us, vs, ws = self._star
         explicit = self.viscous == "explicit"
-        gam, zet = RK3_GAMMA[stage], RK3_ZETA[stage]
+        gam, zet = self.stages[stage]
         adt = (gam + zet) * dt
         f = [0.0, 0.0, 0.0]
         if self.drive.kind != "none":

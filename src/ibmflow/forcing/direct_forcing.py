@@ -91,6 +91,8 @@ class DirectForcing(ForcingScheme):
         # stage's impulse and their mobilities (rho_f over mass), set by the coupling per stage
         self.stage_motion = None
         self.step_residual = 0.0  # implicit solve: the largest relative residual of the step
+        # implicit solve over the run: stages, iterations summed, most iterations, worst residual
+        self.solve_stats = [0, 0, 0, 0.0]
 
     def solve_failure(self) -> str:
         """Why the last step's marker solve failed ('' if it did not)."""
@@ -346,6 +348,8 @@ class DirectForcing(ForcingScheme):
         self._X[k] = x
         self._X_adt[k] = adt
         self.last_iterations = it
+        st = self.solve_stats
+        st[0], st[1], st[2], st[3] = st[0] + 1, st[1] + it, max(st[2], it), max(st[3], res)
         J = x * dvol  # marker impulses per unit density
         force = np.add.reduceat(J, starts, axis=0) if nm else np.zeros((0, 3))
         torque = np.add.reduceat(np.cross(rvec, J), starts, axis=0) if nm else np.zeros((0, 3))
