@@ -208,10 +208,19 @@ class ParticleCoupling:
         # the implicit drag where neither the stages nor the DEM take the particles' motion
         here = 0.0 if (self.drag_in_dem or self.implicit_motion) else dt
         fc, tc = self._lagged() if self.implicit_motion else (0.0, 0.0)
-        acc = (self.hydro_force + weight + mv[:, None] * self._accel + fc) / \
-            (st.mass + mv + self.drag_coefficient * here)[:, None]
-        alp = (self.hydro_torque + iv[:, None] * self._alpha + tc) / \
-            (st.inertia + iv + self.rotation_coefficient * here)[:, None]
+        if self.implicit_motion:
+            # the motion the marker solve gave the fluid at the step's end: its inertial terms
+            # (virtual mass, inside-fluid rate) are weighed there by 1 / (m + m_V); re-derived
+            # here from the impulses and scaled by the DEM's gamma dt below they would feed
+            # c (m_f / m) times the last velocity change back, unstable at dt >> tau_p
+            v_end, w_end = self._stage_motion()[:2]
+            acc = (v_end - self._v_start) / dt
+            alp = (w_end - self._w_start) / dt
+        else:
+            acc = (self.hydro_force + weight + mv[:, None] * self._accel + fc) / \
+                (st.mass + mv + self.drag_coefficient * here)[:, None]
+            alp = (self.hydro_torque + iv[:, None] * self._alpha + tc) / \
+                (st.inertia + iv + self.rotation_coefficient * here)[:, None]
         if self.drag_in_dem and self.implicit_motion:
             # the DEM relaxes from v_n with the linearised drag c: the held acceleration that
             # takes it to v_n + acc dt in the step without contacts, a gamma dt / (1 - e^-gamma dt)

@@ -247,6 +247,7 @@ class DirectForcing(ForcingScheme):
                 out[:, c] = col
             return out
 
+        rigid_start = None
         if motion is not None and (np.any(minv) or np.any(iinv)):
             # the rigid term in the preconditioner too, per particle by Woodbury:
             # (M + R^T C R)^-1 = M^-1 - Z C (1 + G C)^-1 R M^-1, Z = M^-1 R^T, G = R Z (6 x 6),
@@ -266,6 +267,17 @@ class DirectForcing(ForcingScheme):
                 z0 = base(rv)
                 y = np.einsum("pij,pj->pi", inv, rmat(z0)) * mob
                 return z0 - sum(Zk * y[owner, k][:, None] for k, Zk in enumerate(Z))
+
+            def rigid_start(x):
+                # x plus the preconditioner's rigid patterns Z c that carry, per particle, the
+                # impulse its loads give it over the stage (R x = M (V - v_start) in its free
+                # directions): the free flight then cancels in the residual instead of dominating it
+                want = np.concatenate([vb - state.velocity, wb - state.angular_velocity], axis=1)
+                free = mob > 0.0
+                gap = np.where(free, want / np.where(free, mob, 1.0) - rmat(x), 0.0)
+                c = np.linalg.solve(G, gap[:, :, None])[:, :, 0]
+                return x + np.where(ok, sum(Zk * c[owner, k][:, None] for k, Zk in enumerate(Z)),
+                                    0.0)
 
         col = np.empty(nm)
 
@@ -300,11 +312,21 @@ class DirectForcing(ForcingScheme):
             interp_component(star[c], c, self.IDX, self.W, nx, ok[:, c], col)
             b[:, c] = target[:, c] - col
         b = np.where(ok, b, 0.0)
+        # the tolerance is relative to the flow's velocities at the markers (the predicted
+        # field, the particles' motion at the step's start), not to |b|: past the relaxation
+        # time the loads' free flight F dt / m dominates b, and a residual relative to it
+        # leaves errors of many times the flow's speed
+        rest = np.where(ok, state.velocity[owner] + np.cross(state.angular_velocity[owner], rvec),
+                        0.0)
+        flow = dot(np.where(ok, target - b, 0.0), np.where(ok, target - b, 0.0)) + dot(rest, rest)
         bb = dot(b, b)
+        bb = min(bb, flow) if flow > 0.0 else bb
         x = np.where(ok, warm * self._X[k], 0.0)
+        if rigid_start is not None and bb > 0.0:
+            x = rigid_start(x)
         Y = [np.zeros_like(f) for f in fields]
         r = b.copy()
-        if warm != 0.0 and bb > 0.0:
+        if (warm != 0.0 or rigid_start is not None) and bb > 0.0:
             qq, F = apply_a(x)
             r -= qq
             for Yc, Fc in zip(Y, F):
@@ -317,11 +339,13 @@ class DirectForcing(ForcingScheme):
         it = 0
         best = (rr, x.copy())
         best_it = 0
+        self.last_exit = "" if rz > 0.0 or rr <= tol2 * bb else f"preconditioner not positive (r.z = {rz:.3g})"
         while (rr > tol2 * bb and rz > 0.0 and it < self.params.viscous_max_iterations
                and it - best_it < STALLED):
             qq, F = apply_a(d)
             dq = dot(d, qq)
             if dq <= 0.0:
+                self.last_exit = f"operator not positive (d.Ad = {dq:.3g})"
                 break
             alpha = rz / dq
             x += alpha * d
