@@ -97,6 +97,8 @@ class StageController:
         self.index += 1
         self.start_time, self.start_step = sim.time, sim.step_count
         self._apply()
+        if sim.fluid is not None:
+            sim.fluid.damp_start()
 
     def averaging(self, averaging):
         """The window of the windowed means: a fraction of the last stage, not of the run."""

@@ -54,6 +54,7 @@ def viscous_dt_limit(grid: Grid, nu: float) -> float:
 
 # implicit fraction theta of the viscous term per RK stage (Crank–Nicolson 1/2, backward Euler 1)
 VISCOUS_THETA = {"explicit": 0.0, "crank_nicolson": 0.5, "backward_euler": 1.0}
+DAMPED_STEPS = 2  # backward-Euler steps of one-stage Crank–Nicolson after a start
 
 
 class FluidSolver:
@@ -79,6 +80,11 @@ class FluidSolver:
         self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers, line_solve=True)
         self.helmholtz: list[SpectralSolver] = []
         self.theta = VISCOUS_THETA[viscous]  # implicit fraction of the viscous term
+        # one-stage Crank–Nicolson: the steps after a start or a change of the walls take theta = 1
+        # (Rannacher 1984): its stiff modes alternate undamped, and an impulsive start at a step
+        # far past the viscous limit overshot the wall speed 2.6-fold
+        self.damps = scheme == "euler" and self.theta < 1.0
+        self.damped_steps = DAMPED_STEPS if self.damps else 0
         if viscous != "explicit":
             for c in range(3):
                 kc = tuple(PERIODIC if grid.periodic[a] else
@@ -135,10 +141,11 @@ class FluidSolver:
             # the implicit viscous term sees it and the correction below tends to zero
             f[self.drive.axis] = self.mean_pressure_gradient * adt
         # theta scheme per stage: (1 - theta) nu adt L u explicit, theta nu adt L u* implicit
-        self.stage_cn = 0.0 if explicit else self.theta * adt * self.nu
+        theta = 1.0 if self.damped_steps > 0 else self.theta
+        self.stage_cn = 0.0 if explicit else theta * adt * self.nu
         ops.momentum_stage(self.u, self.v, self.w, *self._hold, us, vs, ws, dxi, dyi, dzi,
                            self.nu if explicit else 0.0, gam * dt, zet * dt,
-                           0.0 if explicit else (1.0 - self.theta) * adt * self.nu,
+                           0.0 if explicit else (1.0 - theta) * adt * self.nu,
                            f[0], f[1], f[2])
         g.fill_velocity(self._star)
         if self._incremental:
@@ -181,7 +188,14 @@ class FluidSolver:
         self.phi = self.phi + dphi if self._incremental else dphi
         g.fill_velocity(self.velocity)
 
+    def damp_start(self) -> None:
+        """The walls changed impulsively (a new stage): damp the next steps (``damped_steps``)."""
+        if self.damps:
+            self.damped_steps = DAMPED_STEPS
+
     def end_step(self, dt: float) -> None:
+        if self.damped_steps > 0:
+            self.damped_steps -= 1
         if self.drive.kind == "bulk_velocity":
             self.mean_pressure_gradient += self._shift_sum / dt
 
@@ -190,7 +204,8 @@ class FluidSolver:
         """Live arrays: the velocity, the last pressure, the RK3 stage terms."""
         return {"u": self.u, "v": self.v, "w": self.w, "phi": self.phi,
                 "hold_u": self._hold[0], "hold_v": self._hold[1], "hold_w": self._hold[2],
-                "mean_pressure_gradient": np.float64(self.mean_pressure_gradient)}
+                "mean_pressure_gradient": np.float64(self.mean_pressure_gradient),
+                "damped_steps": np.int64(self.damped_steps)}
 
     def load_state_dict(self, d: dict) -> None:
         for key, arr in (("u", self.u), ("v", self.v), ("w", self.w), ("hold_u", self._hold[0]),
@@ -201,6 +216,7 @@ class FluidSolver:
             arr[...] = d[key]
         self.phi = np.array(d["phi"], dtype=np.float64)
         self.mean_pressure_gradient = float(d["mean_pressure_gradient"])
+        self.damped_steps = int(d.get("damped_steps", 0))
 
     def _helmholtz_slice(self, c: int) -> tuple:
         kinds = self.helmholtz[c].kinds
