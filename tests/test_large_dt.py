@@ -232,3 +232,43 @@ def test_a_marker_solve_that_fails_stops_the_run_naming_it():
     msg = str(exc.value)
     assert exc.value.quantity == "marker solve" and exc.value.step == 1, msg
     assert "relative residual" in msg and "x the explicit viscous limit" in msg, msg
+
+
+def test_an_impulsive_start_with_one_stage_crank_nicolson_does_not_overshoot():
+    """Plane Couette flow from rest, walls started impulsively, one stage per step at 9 x the
+    viscous time of the gap (advective CFL 0.6): the first two steps take backward Euler (Rannacher 1984), so the
+    flow never exceeds the wall speed (Couette's exact profile is reached at once); plain
+    Crank–Nicolson gives 2 u_Couette - u_0 there, nearly twice the wall speed."""
+    sets = ["time.viscous=crank_nicolson", "time.scheme=euler", "time.dt=1.5e-4", "time.end=3e-3",
+            "time.steady_tolerance=null", "reference=null"]
+    peaks = []
+    for damp in (True, False):
+        sim = Simulation(load_scene(EXAMPLES / "plane_couette.yaml", sets), 1)
+        if not damp:
+            sim.fluid.damped_steps = 0
+        sim.step()
+        peaks.append(float(np.max(np.abs(sim.grid.interior(sim.fluid.u)))))
+    wall = 3e-3
+    assert peaks[0] <= wall * (1 + 1e-6), peaks
+    assert peaks[1] > 1.5 * wall, peaks  # what the damping removes
+
+
+def test_a_sphere_settling_at_many_relaxation_times_reaches_its_terminal_velocity():
+    """A heavy sphere (density ratio 1.5, d = 1, Re 0.03) settling in a closed box, stepped at
+    100 relaxation times tau_p = rho_p d^2 / (18 mu) with the particle's motion in the marker
+    solve: its velocity over the second half equals that at 10 tau_p within 1 %. The loads' free
+    flight g dt is 100 x the terminal velocity, so a tolerance relative to the right-hand side
+    (before: to |b|, with no rigid start) left the velocity error at the terminal velocity's
+    own size."""
+    tau = 1.5 * 1.0 / (18 * 10.0)
+    speeds = []
+    for ratio in (10, 100):
+        dt = ratio * tau
+        sim = Simulation(load_scene(EXAMPLES / "settling_sphere.yaml", [
+            "domain.cells=[16,16,48]", "fluid.viscosity=10", "time.viscous=crank_nicolson",
+            f"time.dt={dt}", f"time.end={2000 * tau}", "averaging.start=null",
+            "averaging.fraction=0.5", "reference=null"]), 1)
+        w = sim.run()["diagnostics"]["particles"]["windowed"]["particle0"]
+        speeds.append(w["velocity"]["mean"][2])
+    assert speeds[0] < 0
+    assert speeds[1] == pytest.approx(speeds[0], rel=0.01), speeds
