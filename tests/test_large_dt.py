@@ -256,10 +256,9 @@ def test_an_impulsive_start_with_one_stage_crank_nicolson_does_not_overshoot():
 def test_a_sphere_settling_at_many_relaxation_times_reaches_its_terminal_velocity():
     """A heavy sphere (density ratio 1.5, d = 1, Re 0.03) settling in a closed box, stepped at
     100 relaxation times tau_p = rho_p d^2 / (18 mu) with the particle's motion in the marker
-    solve: its velocity over the second half equals that at 10 tau_p within 1 %. The loads' free
-    flight g dt is 100 x the terminal velocity, so a tolerance relative to the right-hand side
-    (before: to |b|, with no rigid start) left the velocity error at the terminal velocity's
-    own size."""
+    solve: its velocity over the second half equals that at 10 tau_p within 1 % (measured
+    0.015 %). The loads' free flight g dt is 100 x the terminal velocity: with the tolerance
+    relative to |b| and no rigid start (before) it was 1.9 % slow.""" 
     tau = 1.5 * 1.0 / (18 * 10.0)
     speeds = []
     for ratio in (10, 100):
@@ -272,3 +271,20 @@ def test_a_sphere_settling_at_many_relaxation_times_reaches_its_terminal_velocit
         speeds.append(w["velocity"]["mean"][2])
     assert speeds[0] < 0
     assert speeds[1] == pytest.approx(speeds[0], rel=0.01), speeds
+
+
+def test_the_guard_holds_one_stage_steps_to_their_own_stability_bound():
+    """One IMEX Euler stage is stable past the RK3 CFL bound while dt |u|^2 <= 2 nu: plane
+    Couette at CFL 2.8 runs; at a viscosity 10^7 times lower the guard stops it, naming the
+    bound."""
+    from ibmflow.simulation import InstabilityError
+
+    sets = ["time.viscous=crank_nicolson", "time.scheme=euler", "time.dt=7.5e-4",
+            "time.end=3e-3", "time.steady_tolerance=null", "reference=null"]
+    sim = Simulation(load_scene(EXAMPLES / "plane_couette.yaml", sets), 1)
+    sim.run()
+    assert sim.last_cfl > 2.5  # past the RK3 bound sqrt(3)
+    sim = Simulation(load_scene(EXAMPLES / "plane_couette.yaml", sets + ["fluid.viscosity=8.5e-10"]), 1)
+    with pytest.raises(InstabilityError) as exc:
+        sim.run()
+    assert "stability bound of forward-Euler advection" in str(exc.value)

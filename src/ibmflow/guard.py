@@ -80,8 +80,17 @@ class StabilityGuard:
         start = self._start_rate if self._start_rate is not None else rate
         self._start_rate = rate  # the end of this step is the start of the next
         cfl = sim.dt * max(rate, start)
+        euler = len(sim.fluid.stages) == 1
         limit = self.config.cfl if self.config.cfl is not None else RK3_IMAG_BOUND
-        if cfl > limit:
+        if euler and self.config.cfl is None:
+            # one IMEX Euler stage: forward-Euler advection is held stable by the implicit
+            # diffusion while dt |u|^2 <= 2 nu (timestep.py), not by the RK3 bound
+            number = sim.dt * sum(s * s for s in speeds) / (2.0 * sim.fluid.nu)
+            if number > 1.0:
+                self.fail("CFL", f"dt |u|^2 / (2 nu) = {number:.3g} exceeds 1, the stability "
+                                 f"bound of forward-Euler advection with the implicit diffusion "
+                                 f"(advective CFL number {cfl:.3g})", where=self._where_fastest())
+        elif cfl > limit:
             self.fail("CFL", f"advective CFL number {cfl:.3g} exceeds the limit {limit:.3f}",
                       where=self._where_fastest())
         sim.last_cfl = cfl
