@@ -284,7 +284,8 @@ def test_the_guard_holds_one_stage_steps_to_their_own_stability_bound():
     sim = Simulation(load_scene(EXAMPLES / "plane_couette.yaml", sets), 1)
     sim.run()
     assert sim.last_cfl > 2.5  # past the RK3 bound sqrt(3)
-    sim = Simulation(load_scene(EXAMPLES / "plane_couette.yaml", sets + ["fluid.viscosity=8.5e-10"]), 1)
+    sim = Simulation(load_scene(EXAMPLES / "plane_couette.yaml", sets + [
+        "fluid.viscosity=8.5e-10", "initial={kind: couette}"]), 1)
     with pytest.raises(InstabilityError) as exc:
         sim.run()
     assert "stability bound of forward-Euler advection" in str(exc.value)
