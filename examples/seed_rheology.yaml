@@ -5,7 +5,9 @@
 # 8.5 mPa s), spring-dashpot (k_n = 1 N/m, e = 0.9, friction 0.3) and van der Waals (A = 0.1 zJ,
 # h0 = 0.4 nm), 10 cells per diameter. Direct forcing inside the Crank–Nicolson solve steps far
 # past the explicit viscous limit, one implicit stage per step (scheme: euler; dt: auto, the
-# advective CFL; docs/forcing.md), the DEM sub-steps the contacts. Two stages: rest with the walls still until the spheres are still,
+# advective CFL; docs/forcing.md), the DEM sub-steps the contacts. Backward Euler, not
+# Crank–Nicolson: with the step varying, Crank–Nicolson's alternating modes grew at the walls
+# (docs/forcing.md); backward Euler damps them, at about 1 % in mu_r at CFL 0.5. Two stages: rest with the walls still until the spheres are still,
 # then shear for a strain of 0.5 (the window: the second half). Reports mu_r = <tau_wall> /
 # (mu gamma) with its spread and Krieger–Dougherty at phi. Expensive: at 120^3 about 70 s per
 # step of 0.245 us, days per unit strain on 2 cores (benchmarks/rheology.py); at 5 cells per
@@ -29,7 +31,7 @@ interactions:
   - {kind: van_der_waals, hamaker: 1.0e-22, cutoff: "0.4 nm", outer_range: "20 nm"}
 dem: {max_substeps: 100000}
 forcing: {kind: direct_forcing, solver: cg}
-time: {dt: auto, cfl: 0.9, viscous: crank_nicolson, scheme: euler}
+time: {dt: auto, cfl: 0.9, viscous: backward_euler, scheme: euler}
 stages:
   - name: rest
     duration: "20 us"
