@@ -168,9 +168,10 @@ def apply_implicit(df, fields, state, adt, groups):
     # leaves errors of many times the flow's speed
     rest = np.where(ok, state.velocity[owner] + np.cross(state.angular_velocity[owner], rvec),
                     0.0)
-    flow = dot(np.where(ok, target - b, 0.0), np.where(ok, target - b, 0.0)) + dot(rest, rest)
+    seen_star = np.where(ok, target - b, 0.0)  # S P u*
+    flow = dot(seen_star, seen_star) + dot(rest, rest)
     bb = dot(b, b)
-    bb = min(bb, flow) if flow > 0.0 else bb
+    bb = min(bb, flow) if flow > 0.0 else bb  # the reference of the relative residual
     x = np.where(ok, warm * df._X[k], 0.0)
     if rigid_start is not None and bb > 0.0:
         x = rigid_start(x)
@@ -189,13 +190,11 @@ def apply_implicit(df, fields, state, adt, groups):
     it = 0
     best = (rr, x.copy())
     best_it = 0
-    df.last_exit = "" if rz > 0.0 or rr <= tol2 * bb else f"preconditioner not positive (r.z = {rz:.3g})"
     while (rr > tol2 * bb and rz > 0.0 and it < df.params.viscous_max_iterations
            and it - best_it < STALLED):
         qq, F = apply_a(d)
         dq = dot(d, qq)
         if dq <= 0.0:
-            df.last_exit = f"operator not positive (d.Ad = {dq:.3g})"
             break
         alpha = rz / dq
         x += alpha * d
