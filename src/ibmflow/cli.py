@@ -102,6 +102,11 @@ def _print_summary(summary: dict, out: Path) -> None:
             if k == "window" and isinstance(v, dict) and v.get("steps"):
                 print(f"    {'window':28s} t = {v['start']:.6g} .. {v['end']:.6g} s "
                       f"({v['steps']} steps): means, std and drift over it")
+            elif isinstance(v, dict) and k != "window":  # e.g. the energy budget
+                print(f"    {k}:")
+                for kk, vv in v.items():
+                    print(f"      {kk:26s} {vv:.6g}" if isinstance(vv, float)
+                          else f"      {kk:26s} {vv}")
             elif k != "kind":
                 print(f"    {k:28s} {v:.6g}" if isinstance(v, float) else f"    {k:28s} {v}")
     print(f"  summary written to {out / 'summary.json'}")

@@ -146,6 +146,8 @@ class Simulation:
 
     def step(self) -> None:
         self.guard.before_step(self)
+        if self.wall_history is not None:
+            self.wall_history.begin(self)  # the energy the budget starts from
         dt = self.choose_dt()
         t0 = _time.perf_counter()
         self.advance(dt)
@@ -160,7 +162,7 @@ class Simulation:
             self.history.record(self.time, dt, self.particles, self.forcing.hydro_force,
                                 self.forcing.hydro_torque)
         if self.wall_history is not None:
-            self.wall_history.record(self.time, dt, self.fluid.velocity)
+            self.wall_history.record(self.time, dt, self)
         self.guard(self)
         self.stages.after_step()
 

@@ -135,7 +135,7 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
     lost their writes."""
     pos, vel, omg, radius, invm, invi, constraint = num.x, num.v, num.w, num.radius, num.invm, \
         num.invi, num.constraint
-    fc, tc, vp, wp = num.fc, num.tc, num.vp, num.wp
+    fc, tc, vp, wp, work, dxp = num.fc, num.tc, num.vp, num.wp, num.work, num.dxp
     lengths, periodic, walls, wall_vel = box
     flow_axis, aext, bext, relax = loads
     nw = walls.shape[0]
@@ -145,6 +145,7 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
         if gather:
             gather_sphere(i, radius, fc, tc, rows, cols, colpairs, terms, active)
         con = constraint[i]
+        wk = 0.0
         vv = 0.0
         if con == FIXED:
             for a in range(3):
@@ -172,6 +173,12 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
                 vel[i, a] = v
                 omg[i, a] = w
                 vv += v * v
+                # contact work, trapezoidal over each drift: (C_n + C_n+1) / 2 . dx_n
+                if close:
+                    wk += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
+                dxp[i, a] = dt * v
+                dxp[i, 3 + a] = dt * w
+                wk += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
                 x = pos[i, a] + dt * v
                 la = lengths[a]
                 if periodic[a] and (x < 0.0 or x >= la):
@@ -198,6 +205,8 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
                     fx += gx
                     fy += gy
                     fz += gz
+                    work[i, 1] += dt * (gx * wall_vel[wl, 0] + gy * wall_vel[wl, 1]
+                                        + gz * wall_vel[wl, 2])
                     tx += sx
                     ty += sy
                     tz += sz
@@ -207,6 +216,7 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
                 tc[i, 0] = tx
                 tc[i, 1] = ty
                 tc[i, 2] = tz
+            work[i, 0] += wk
         v2[i] = vv
 
 
@@ -216,9 +226,10 @@ _sweep_threads = njit(cache=True, parallel=True, **NO_REFCOUNT)(_sweep_spheres)
 
 @njit(cache=True)
 def _kick(num, loads):
-    """The closing half kick (``relax`` as in ``_sweep``)."""
+    """The closing half kick (``relax`` as in ``_sweep``); the last drift's contact work."""
     vel, omg, fc, tc, invm, invi, constraint = num.v, num.w, num.fc, num.tc, num.invm, num.invi, \
         num.constraint
+    work, dxp = num.work, num.dxp
     flow_axis, aext, bext, relax = loads
     es = 0 if aext.shape[0] == 1 else 1
     qs = 0 if relax.shape[0] == 1 else 1
@@ -229,6 +240,8 @@ def _kick(num, loads):
         e = i * es
         q = i * qs
         for a in range(3):
+            work[i, 0] += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
+            dxp[i, a] = dxp[i, 3 + a] = 0.0
             v = relax[q, 0] * vel[i, a] + relax[q, 1] * (fc[i, a] * invm[i] + aext[e, a])
             vel[i, a] = constrained(v, con, a, flow_axis)
             omg[i, a] = relax[q, 2] * omg[i, a] + relax[q, 3] * (tc[i, a] * invi[i] + bext[e, a])
@@ -260,7 +273,7 @@ def rebuild(renumber, num, loads, box, wall_hist, ref_pos, pairs, hist, reach):
     neighbours are near in memory): every per-sphere array is permuted alike, perm (number ->
     particle) with them, and the contact history follows its pairs. Returns the pairs, rows
     and history."""
-    perm, x, v, w, radius, invm, invi, constraint, fc, tc, vp, wp = num
+    perm, x, v, w, radius, invm, invi, constraint, fc, tc, vp, wp, work, dxp = num
     flow_axis, aext, bext, relax = loads
     lengths, periodic = box.lengths, box.periodic
     n = x.shape[0]
@@ -274,7 +287,7 @@ def rebuild(renumber, num, loads, box, wall_hist, ref_pos, pairs, hist, reach):
     for s in range(n):
         rel[order[s]] = s
     hist = carry_history(pairs, hist, rel, new, n)
-    for a in (x, v, w, fc, tc, vp, wp):
+    for a in (x, v, w, fc, tc, vp, wp, work, dxp):
         _permute(a, order)
     for a in (radius, invm, invi):
         _permute(a, order)

@@ -17,7 +17,7 @@ import numpy as np
 
 from ibmflow.box import minimum_image
 
-__all__ = ["packing_summary", "slab_volume", "contact_counts"]
+__all__ = ["packing_summary", "slab_volume", "contact_counts", "max_overlap"]
 
 
 def slab_volume(centre: np.ndarray, radius: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -44,6 +44,25 @@ def contact_counts(dem) -> tuple[int, int]:
             nw += int(np.count_nonzero(s.position[:, a] < s.radius))
             nw += int(np.count_nonzero(s.position[:, a] > dem.lengths[a] - s.radius))
     return npp, nw
+
+
+def max_overlap(dem) -> float:
+    """The largest overlap of two listed spheres, or of a sphere and a wall, over the smaller
+    radius (0 when nothing overlaps)."""
+    s = dem.state
+    pairs = dem.pairs
+    worst = 0.0
+    if len(pairs):
+        d = minimum_image(s.position[pairs[:, 0]] - s.position[pairs[:, 1]], dem.lengths,
+                          dem.periodic)
+        ri, rj = s.radius[pairs[:, 0]], s.radius[pairs[:, 1]]
+        over = (ri + rj - np.sqrt((d * d).sum(axis=1))) / np.minimum(ri, rj)
+        worst = max(worst, float(over.max()))
+    for a in range(3):
+        if not dem.periodic[a] and len(s):
+            gap = np.minimum(s.position[:, a], dem.lengths[a] - s.position[:, a])
+            worst = max(worst, float(((s.radius - gap) / s.radius).max()))
+    return worst
 
 
 def packing_summary(dem) -> dict:

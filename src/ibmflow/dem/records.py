@@ -12,8 +12,10 @@ from collections import namedtuple
 # in particle order: the state the loop reads at the start and writes back at the end
 Spheres = namedtuple("Spheres", "position velocity angular_velocity force torque")
 # in cell order (renumbered at rebuilds; particle perm[k] is number k): the working copies,
-# the per-sphere constants and the forces, velocities predicted to the end of the sub-step
-Numbered = namedtuple("Numbered", "perm x v w radius invm invi constraint fc tc vp wp")
+# the per-sphere constants and the forces, velocities predicted to the end of the sub-step,
+# and the work of the contact forces in the current advance: work[:, 0] on the sphere,
+# work[:, 1] by the moving walls through its wall contacts; dxp the last drift (dx, dt w)
+Numbered = namedtuple("Numbered", "perm x v w radius invm invi constraint fc tc vp wp work dxp")
 # the box: lengths, periodic flags, walls (2 axis + side) and their velocities
 Box = namedtuple("Box", "lengths periodic walls wall_velocity")
 # what the sub-steps hold: lateral-fixed axis, external accelerations, relaxation factors

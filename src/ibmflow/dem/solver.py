@@ -98,6 +98,9 @@ class DemSolver:
         self._tci = np.zeros((n, 3))
         self._vp = np.zeros((n, 3))
         self._wp = np.zeros((n, 3))
+        self._work = np.zeros((n, 2))  # contact work of the current advance (records.Numbered)
+        self._dxp = np.zeros((n, 6))
+        self.step_work = {"contacts": 0.0, "walls": 0.0}  # the last advance's, J
         self._gather_constants()
         self._pairs = np.zeros((0, 2), np.int64)
         self.rows = np.zeros(n + 1, np.int64)  # number k's pairs: _pairs[rows[k]:rows[k + 1]]
@@ -232,6 +235,7 @@ class DemSolver:
             aext = aext[self.perm]
         if len(bext) > 1:
             bext = bext[self.perm]
+        self._work[...] = 0.0
         t0 = _time.perf_counter()
         with self._plugins("the DEM loop (numba compile, with its pair function inlined)"):
             threads = (self.models and numba.get_num_threads() > 1
@@ -246,6 +250,8 @@ class DemSolver:
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
         self._advanced = True
+        self.step_work = {"contacts": float(np.sum(self._work[:, 0])),
+                          "walls": float(np.sum(self._work[:, 1]))}
         s.force[:] = self._fc + held_f
         s.torque[:] = self._tc + held_t
         self.time += dt_outer
@@ -280,7 +286,8 @@ class DemSolver:
 
     def _numbered(self) -> Numbered:
         return Numbered(self.perm, self._x, self._v, self._w, self._ri, self._invmi, self._invii,
-                        self._coni, self._fci, self._tci, self._vp, self._wp)
+                        self._coni, self._fci, self._tci, self._vp, self._wp, self._work,
+                        self._dxp)
 
     def _box(self) -> Box:
         return Box(self.lengths, self.periodic, self.walls, self.wall_velocity)

@@ -279,7 +279,8 @@ class ShearRheologyReference:
     both walls, a dt-weighted mean over the ``averaging`` window with its spread, drift and the
     strain gamma_dot T it covers. The reference is Krieger & Dougherty (1959) at the scene's solid
     fraction phi (sum of the particle volumes over the box), phi_max and [eta] as given (the
-    seed's 0.63 and 2.5); ``error`` = |mu_r - mu_KD| / mu_KD. Without particles mu_r is 1."""
+    seed's 0.63 and 2.5); ``error`` = |mu_r - mu_KD| / mu_KD. Without particles mu_r is 1.
+    ``energy`` is the window's energy budget (``ibmflow.diagnostics.energy``)."""
 
     wall_history = True  # the Simulation records the wall stresses every step
 
@@ -306,6 +307,7 @@ class ShearRheologyReference:
 
     @staticmethod
     def evaluate(params, sim) -> dict:
+        from ibmflow.diagnostics.energy import budget
         from ibmflow.diagnostics.windowed import windowed_series
 
         g, hist = sim.grid, sim.wall_history
@@ -336,4 +338,9 @@ class ShearRheologyReference:
                     "mu_r_low_wall": float(np.sum(low * r[:, 1]) / np.sum(r[:, 1])) / (mu * shear),
                     "mu_r_high_wall": float(np.sum(high * r[:, 1]) / np.sum(r[:, 1])) / (mu * shear),
                     "error": abs(s["mean"] - kd) / kd})
+        energy = budget(r[:, hist.energy_at:], r[:, 1])
+        # mu_r from the dissipation: <D> / (mu gamma_dot^2 V)
+        energy["mu_r_dissipation"] = (energy["viscous_dissipation"] / out["window"]["duration"]
+                                      / (mu * shear ** 2 * float(np.prod(g.lengths))))
+        out["energy"] = energy
         return out

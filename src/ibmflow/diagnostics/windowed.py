@@ -138,13 +138,34 @@ class WallHistory(_Rows):
     """Per-step wall shear stresses: for each wall-bounded axis a, at its low and high wall, the
     plane mean of mu du_c/dx_a at the wall for each component c (wall-normal: 0). With the
     reflected ghost u_g = 2 u_w - u_1 the wall gradient is 2 (u_1 - u_w) / h at the low wall and
-    2 (u_w - u_N) / h at the high one. Rows: t_end, dt, then 6 per wall axis (low c0..c2, high)."""
+    2 (u_w - u_N) / h at the high one. Rows: t_end, dt, then 6 per wall axis (low c0..c2, high),
+    then the energy budget's columns (``ibmflow.diagnostics.energy.COLUMNS``)."""
 
     def __init__(self, grid, mu: float):
+        from ibmflow.diagnostics.energy import COLUMNS
+
         self.grid, self.mu = grid, mu
         self.axes = [a for a in range(3) if not grid.periodic[a]]
-        self.width = 2 + 6 * len(self.axes)
+        self.energy_at = 2 + 6 * len(self.axes)  # first energy column
+        self.width = self.energy_at + len(COLUMNS)
+        self._energy: float | None = None  # kinetic energy at the last record (or the start)
+        self._start: list | None = None  # the velocity the step starts from, and its theta
+        self._theta = 0.5
         self._init_rows()
+
+    def begin(self, sim) -> None:
+        """Before a step: the velocity it starts from, and the kinetic energy the first step
+        starts from."""
+        from ibmflow.diagnostics.energy import energies, step_theta
+
+        if self._energy is None:
+            self._energy = float(sum(energies(sim)))
+        if self._start is None:
+            self._start = [c.copy() for c in sim.fluid.velocity]
+        else:
+            for mine, c in zip(self._start, sim.fluid.velocity):
+                np.copyto(mine, c)
+        self._theta = step_theta(sim.fluid)
 
     def stresses(self, velocity) -> np.ndarray:
         g = self.grid
@@ -162,16 +183,34 @@ class WallHistory(_Rows):
                     out[6 * k + 3 * side + c] = sign * self.mu * 2.0 * (u1 - g.wall_velocity[a, side, c]) / h
         return out
 
-    def record(self, time: float, dt: float, velocity) -> None:
+    def record(self, time: float, dt: float, sim) -> None:
+        from ibmflow.diagnostics.energy import step_columns
+
+        if self._start is None:  # a record without begin: the step's end state only
+            self.begin(sim)
+            self._theta = 1.0
         row = self._next_row()
         row[0], row[1] = time, dt
-        row[2:] = self.stresses(velocity)
+        tau = self.stresses(sim.fluid.velocity)
+        row[2:self.energy_at] = tau
+        th = self._theta  # the state the viscous term's energy is exchanged at
+        mid = [(1.0 - th) * a + th * b for a, b in zip(self._start, sim.fluid.velocity)]
+        row[self.energy_at:] = step_columns(sim, self.stresses(mid), mid, self.axes, self._energy)
+        self._energy = float(row[self.energy_at + 4] + row[self.energy_at + 5])
 
     def state_dict(self) -> dict:
         return {"wall_rows": self.rows.copy()}
 
     def load_state_dict(self, d) -> None:
-        self._load_rows(d["wall_rows"])
+        rows = np.asarray(d["wall_rows"])
+        if rows.ndim != 2 or rows.shape[1] != self.width:
+            raise ValueError(f"checkpoint history/wall_rows has shape {rows.shape}; this scene "
+                             f"records {self.width} columns per step (wall stresses and energy "
+                             f"budget): a checkpoint from another version or scene")
+        self._load_rows(rows)
+        r = self.rows
+        self._energy = (float(r[-1, self.energy_at + 4] + r[-1, self.energy_at + 5]) if len(r)
+                        else None)
 
 
 def windowed_series(x: np.ndarray, dt: np.ndarray, t_end: np.ndarray) -> dict:
