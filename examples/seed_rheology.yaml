@@ -9,9 +9,10 @@
 # Crank–Nicolson: with the step varying, Crank–Nicolson's alternating modes grew at the walls
 # (docs/forcing.md); backward Euler damps them, at about 1 % in mu_r at CFL 0.5. Two stages: rest with the walls still until the spheres are still,
 # then shear for a strain of 0.5 (the window: the second half). Reports mu_r = <tau_wall> /
-# (mu gamma) with its spread and Krieger–Dougherty at phi. Expensive: at 120^3 about 70 s per
-# step of 0.245 us, days per unit strain on 2 cores (benchmarks/rheology.py); at 5 cells per
-# diameter, --set 'domain.cells=[60,60,60]', about 10 s per step of 0.98 us, 40 minutes:
+# (mu gamma) with its spread, Krieger–Dougherty at phi and the energy budget. Cost on 2 cores
+# (benchmarks/rheology.py, docs/forcing.md): at 120^3 about 23 s per step of 3.2 us, about
+# 50 minutes per unit strain; at 5 cells per diameter, --set 'domain.cells=[60,60,60]', 35
+# steps and about a minute for the whole run:
 #   ibmflow run examples/seed_rheology.yaml --set 'domain.cells=[60,60,60]'
 # studies/seed_rheology.yaml sweeps shear rate and suspension.
 name: seed_rheology
