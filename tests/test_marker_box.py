@@ -80,6 +80,7 @@ def test_box_solve_meets_the_constraint_on_the_field(case):
         beyond += int(np.sum(np.any(sc.IDX[:, c] < 0, axis=(1, 2))))
         got = np.empty(sc.mk_r.size)
         interp_component(fields[c], c, sc.IDX, sc.W, nx, ok, got)
+        got += sc.AFF[:, c]  # the walls' part of the interpolation (reflected kernels)
         # the constraint of the marker system (Uhlmann 2005 eq. 13: u(X_l) = U_d), met to
         # 1e-9 of the target (solve tolerance 1e-13, reached in about one iteration per marker)
         err = np.abs(got - target[:, c])[ok]
@@ -111,7 +112,9 @@ def test_box_iterations_are_those_of_cg_on_the_field(case, kernel):
         apply, ok = global_ops(sc, c, nx, fields[c].shape, scale)
         b = np.empty(sc.mk_r.size)
         interp_component(before[c], c, sc.IDX, sc.W, nx, ok, b)
-        b = np.where(ok, target[:, c] - b, 0.0)
+        b = np.where(ok, target[:, c] - b - sc.AFF[:, c], 0.0)
+        if case == "wall" and kernel == "peskin4" and c == 0:  # the reflection meets u_w
+            assert np.any(sc.AFF[:, c] != 0.0)
         diag = np.array([apply(np.eye(1, sc.mk_r.size, k)[0])[k] for k in range(sc.mk_r.size)])
         m = np.where(ok & (diag > 0), 1.0 / np.where(diag > 0, diag, 1.0), 0.0)
         x = np.zeros_like(b)

@@ -138,7 +138,8 @@ class WallHistory(_Rows):
     """Per-step wall shear stresses: for each wall-bounded axis a, at its low and high wall, the
     plane mean of mu du_c/dx_a at the wall for each component c (wall-normal: 0). With the
     reflected ghost u_g = 2 u_w - u_1 the wall gradient is 2 (u_1 - u_w) / h at the low wall and
-    2 (u_w - u_N) / h at the high one. Rows: t_end, dt, then 6 per wall axis (low c0..c2, high),
+    2 (u_w - u_N) / h at the high one, plus the share direct forcing's kernels reflected at the
+    wall carry to it (``images``). Rows: t_end, dt, then 6 per wall axis (low c0..c2, high),
     then the energy budget's columns (``ibmflow.diagnostics.energy.COLUMNS``)."""
 
     def __init__(self, grid, mu: float):
@@ -183,6 +184,22 @@ class WallHistory(_Rows):
                     out[6 * k + 3 * side + c] = sign * self.mu * 2.0 * (u1 - g.wall_velocity[a, side, c]) / h
         return out
 
+    def images(self, sim, dt: float) -> np.ndarray:
+        """The forcing's share of the wall stresses: the impulse direct forcing's reflected
+        kernels gave the walls over the step (``DirectForcing.wall_impulse``) over dt and the
+        wall's area, in the rows' sign (mu du/dx_a: the low wall's force on the fluid is minus
+        it)."""
+        out = np.zeros(6 * len(self.axes))
+        imp = getattr(getattr(sim.forcing, "scheme", None), "wall_impulse", None)
+        if imp is None or dt <= 0.0:
+            return out
+        g = self.grid
+        for k, a in enumerate(self.axes):
+            area = float(np.prod([g.lengths[b] for b in range(3) if b != a]))
+            out[6 * k:6 * k + 3] = -imp[a, 0] / (dt * area)
+            out[6 * k + 3:6 * k + 6] = imp[a, 1] / (dt * area)
+        return out
+
     def record(self, time: float, dt: float, sim) -> None:
         from ibmflow.diagnostics.energy import step_columns
 
@@ -191,11 +208,13 @@ class WallHistory(_Rows):
             self._theta = 1.0
         row = self._next_row()
         row[0], row[1] = time, dt
-        tau = self.stresses(sim.fluid.velocity)
+        img = self.images(sim, dt)
+        tau = self.stresses(sim.fluid.velocity) + img
         row[2:self.energy_at] = tau
         th = self._theta  # the state the viscous term's energy is exchanged at
         mid = [(1.0 - th) * a + th * b for a, b in zip(self._start, sim.fluid.velocity)]
-        row[self.energy_at:] = step_columns(sim, self.stresses(mid), mid, self.axes, self._energy)
+        row[self.energy_at:] = step_columns(sim, self.stresses(mid) + img, mid, self.axes,
+                                            self._energy)
         self._energy = float(row[self.energy_at + 4] + row[self.energy_at + 5])
 
     def state_dict(self) -> dict:

@@ -79,6 +79,7 @@ class DirectForcing(ForcingScheme):
         self.last_iterations = 0  # cg: the most iterations any particle needed, last stage
         self._stage, self._adt = 0, 0.0
         self._pending = None
+        self.wall_impulse = np.zeros((3, 2, 3))  # the images' impulse on the walls (_to_walls)
         # Crank–Nicolson: (V, W, M^-1 per axis, I^-1), the particles' velocities before this
         # stage's impulse and their mobilities (rho_f over mass), set by the coupling per stage
         self.stage_motion = None
@@ -107,7 +108,8 @@ class DirectForcing(ForcingScheme):
             self.GMAP = np.full(shape, -1, np.int64)
         marker_stencils(state.position, self.mk_start, self.mk_dir, self.mk_r, np.array(g.spacing),
                         np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel], B,
-                        self.IDX, self.W, self.LOC, self.GMAP)
+                        self.IDX, self.W, self.LOC, self.GMAP, g.wall_velocity, self.AFF,
+                        self.IMG)
 
     def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)
@@ -130,6 +132,8 @@ class DirectForcing(ForcingScheme):
         self.IDX = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
         self.LOC = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
         self.W = np.zeros((self.mk_r.size, 3, 3, nk))
+        self.AFF = np.zeros((self.mk_r.size, 3))  # the walls' constant part (marker_stencils)
+        self.IMG = np.zeros((self.mk_r.size, 3, 3, 2))  # and the images' weights
         self._iters = np.zeros(len(state.radius), np.int64)
         self._X = np.zeros((3, self.mk_r.size, 3))  # cg: last marker solution per RK stage
         self._X_adt = np.zeros(3)
@@ -138,6 +142,18 @@ class DirectForcing(ForcingScheme):
 
     def begin_stage(self, stage: int, adt: float) -> None:
         self._stage, self._adt = stage, adt
+        if stage == 0:
+            self.wall_impulse[...] = 0.0
+
+    def _to_walls(self, x: np.ndarray) -> None:
+        """The walls' share of the marker impulses x (per unit density, (markers, 3)): a
+        marker's kernel reflected at a wall spreads -w x onto the fluid where the image lies,
+        so fluid and particle together lose 2 w x to the wall (w the reflected weight). Added
+        to ``wall_impulse[axis, side, component]``, the walls' impulse on the suspension (N s)
+        over the step, which the wall stresses of the rheology include."""
+        if self.IMG.size and np.any(self.IMG):
+            self.wall_impulse -= 2.0 * self.rho_f * np.einsum("lcas,lc->asc", self.IMG,
+                                                              x * self.mk_dv[:, None])
 
     def state_dict(self) -> dict:
         if self.params.solver != "cg" or self._radii is None:
@@ -181,20 +197,23 @@ class DirectForcing(ForcingScheme):
             for members in groups:
                 force_markers_cg(*fields, members, state.velocity, state.angular_velocity,
                                  self.mk_start, self.mk_dir, self.mk_r, self.mk_dv, self.LOC,
-                                 self.W, self.GMAP, self.dims, nx, g.cell_volume,
+                                 self.W, self.AFF, self.GMAP, self.dims, nx, g.cell_volume,
                                  self.params.tolerance, self.params.max_iterations,
                                  self._X[k], warm, fp, tp, self._iters,
                                  numba.get_num_threads())
                 force[members] += fp[members]
                 torque[members] += tp[members]
             self._X_adt[k] = adt
+            self._to_walls(self._X[k])
             self.last_iterations = int(self._iters.max(initial=0))
             return self.rho_f * force / adt, self.rho_f * torque / adt
+        xs = np.zeros((self.mk_r.size, 3))
         for _ in range(self.params.iterations):
             for members in groups:
                 force_markers(*fields, members, state.velocity, state.angular_velocity,
                               self.mk_start, self.mk_dir, self.mk_r, self.mk_dv, self.IDX, self.W,
-                              nx, g.cell_volume, fp, tp)
+                              self.AFF, nx, g.cell_volume, fp, tp, xs)
                 force[members] += fp[members]
                 torque[members] += tp[members]
+        self._to_walls(xs)
         return self.rho_f * force / adt, self.rho_f * torque / adt

@@ -160,7 +160,7 @@ def apply_implicit(df, fields, state, adt, groups):
     star = fl.project_copy(fields, homogeneous=False)
     for c in range(3):
         interp_component(star[c], c, df.IDX, df.W, nx, ok[:, c], col)
-        b[:, c] = target[:, c] - col
+        b[:, c] = target[:, c] - col - df.AFF[:, c]
     b = np.where(ok, b, 0.0)
     # the tolerance is relative to the flow's velocities at the markers (the predicted
     # field, the particles' motion at the step's start), not to |b|: past the relaxation
@@ -220,6 +220,7 @@ def apply_implicit(df, fields, state, adt, groups):
         f += Yc
     df._X[k] = x
     df._X_adt[k] = adt
+    df._to_walls(x)
     df.last_iterations = it
     st = df.solve_stats
     st[0], st[1], st[2], st[3] = st[0] + 1, st[1] + it, max(st[2], it), max(st[3], res)

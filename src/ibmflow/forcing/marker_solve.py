@@ -39,11 +39,12 @@ def _largest(members, mk_start):
 
 @nb.njit(**_JIT)
 def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LOC, W,
-                     GMAP, dims, nx, h3, tol, maxit, X, warm, force, torque, iters, nchunk):
+                     AFF, GMAP, dims, nx, h3, tol, maxit, X, warm, force, torque, iters,
+                     nchunk):
     """Marker forces that meet u = U_d at every marker of ``members`` to a relative residual
     ``tol``: per particle and component the system (dV/h^3) W W^T x = U_d - W u (W the kernel
-    interpolation, W^T the spreading) by Jacobi-preconditioned conjugate gradients in the
-    particle's box, from the guess ``warm`` X (the same stage of the last step, rescaled); then
+    interpolation, plus AFF at walls: ``marker_stencils``; W^T the spreading) by
+    Jacobi-preconditioned conjugate gradients in the particle's box, from the guess ``warm`` X (the same stage of the last step, rescaled); then
     u += (dV/h^3) W^T x, and X holds x. GMAP[p, c, axis, i] maps box node i to the field's
     index along the axis (-1 outside a wall). Writes the impulse per unit density. The
     particles are shared in ``nchunk`` parts (the threads), each with its work arrays."""
@@ -55,12 +56,12 @@ def force_markers_cg(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, 
         b, x, r, d, q, z, dg = V[0], V[1], V[2], V[3], V[4], V[5], V[6]
         for m in range(t, members.shape[0], nchunk):
             _one_particle(u, v, w, members[m], velocity, omega, mk_start, mk_dir, mk_r, mk_dv,
-                          LOC, W, GMAP, d0, d1, d2, nx, h3, tol, maxit, X, warm, force, torque,
+                          LOC, W, AFF, GMAP, d0, d1, d2, nx, h3, tol, maxit, X, warm, force, torque,
                           iters, box, scr, b, x, r, d, q, z, dg, rows, wab, iz, wz, lo, hi)
 
 
 @nb.njit(cache=True, nogil=True)
-def _one_particle(u, v, w, p, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LOC, W, GMAP,
+def _one_particle(u, v, w, p, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LOC, W, AFF, GMAP,
                   d0, d1, d2, nx, h3, tol, maxit, X, warm, force, torque, iters, box, scr, b, x,
                   r, d, q, z, dg, rows, wab, iz, wz, lo, hi):
     """force_markers_cg for particle p, with the work arrays given."""
@@ -84,7 +85,7 @@ def _one_particle(u, v, w, p, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, LO
             l = n0 + k
             dd = dg[k]
             rx, ry, rz = mk_r[l] * mk_dir[l, 0], mk_r[l] * mk_dir[l, 1], mk_r[l] * mk_dir[l, 2]
-            ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
+            ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz) - AFF[l, c]
             dg[k] = 1.0 / dd if dd > 0.0 else 0.0  # a marker with no node inside: no force
             b[k] = ud - box_interp(box, rows, wab, iz, wz, k) if dd > 0.0 else 0.0
             x[k] = warm * X[l, c] if dd > 0.0 else 0.0

@@ -36,15 +36,56 @@ def sphere_markers(n: int) -> np.ndarray:
     return pts / np.linalg.norm(pts, axis=1)[:, None]
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _reflect(l, c, a, n, idx, w, na, top, base, B, IDX, W, LOC, beyond):
+    """Kernel nodes of marker l beyond a wall of axis a, reflected (odd about the wall, the
+    no-slip and no-penetration conditions): a tangential component's node at raw index i below
+    the low wall reads 2 u_w - u at its mirror 1 - i (the ghost rule of ibmflow.grid, extended),
+    one above the high wall 2 u_w - u at 2 n + 1 - i; the wall-normal component's node on a wall
+    is zero and one beyond reads -u at its mirror. The mirror's weight is -w, merged into the
+    kernel's own node where it has one; beyond[side] sums the reflected tangential weights (the
+    2 u_w part, added by the caller)."""
+    for m in range(n):
+        if IDX[l, c, a, m] >= 0 or w[m] == 0.0:
+            continue
+        raw = idx[m]
+        W[l, c, a, m] = 0.0
+        if c == a:
+            if raw == 0 or raw == na:
+                continue  # on the wall: zero
+            side = 0 if raw < 0 else 1
+            mir = -raw if side == 0 else 2 * na - raw
+        else:
+            side = 0 if raw < 1 else 1
+            mir = 1 - raw if side == 0 else 2 * na + 1 - raw
+            beyond[side] += w[m]
+        if mir < 1 or mir > top:
+            continue  # farther than the kernel's width beyond the wall: dropped
+        merged = False
+        for j in range(n):
+            if idx[j] == mir and IDX[l, c, a, j] >= 0:
+                W[l, c, a, j] -= w[m]
+                merged = True
+        if not merged and 0 <= mir - base < B:
+            IDX[l, c, a, m] = mir
+            W[l, c, a, m] = -w[m]
+            LOC[l, c, a, m] = mir - base
+
+
 @nb.njit(**_JIT)
 def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, kind, B, IDX, W,
-                    LOC, GMAP):
-    """Per marker and component: wrapped node indices (-1 outside a wall) and kernel weights along
+                    LOC, GMAP, wall_velocity, AFF, IMG):
+    """Per marker and component: wrapped node indices (-1 where none) and kernel weights along
     each axis, IDX[l, c, axis, :] and W[l, c, axis, :]; computed once per step (seed eqs. 41-43).
-    LOC holds the same nodes as indices into a particle's local box of B nodes per axis (the
-    wrapped interior index where a periodic axis is shorter than the box), for the marker
-    system's matrix-free products; GMAP[p, c, axis, i] the field index of the box's node i
-    (-1 outside a wall)."""
+    Nodes beyond a wall are reflected (``_reflect``), so that the interpolation meets the walls'
+    boundary conditions: a marker near a wall moving with it sees the wall's velocity, not the
+    part of it its interior nodes carry. AFF[l, c] is the interpolation's constant part, the
+    reflected weight times 2 u_w (interpolated velocity = sum W u + AFF); IMG[l, c, a, side]
+    that weight (the reflected weight along the wall axis times the kernel's along the
+    others), with which the images carry a marker's impulse to the wall. LOC holds the same
+    nodes as indices into a particle's local box of B nodes per axis (the wrapped interior
+    index where a periodic axis is shorter than the box), for the marker system's matrix-free
+    products; GMAP[p, c, axis, i] the field index of the box's node i (-1 outside a wall)."""
     for p in prange(position.shape[0]):
         idx = np.empty(4, dtype=np.int64)
         w = np.empty(4)
@@ -59,16 +100,18 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                     GMAP[p, c, a, i] = wrap_index(
                         base + i, cells[a], periodic[a],
                         cells[a] - (1 if (c == a and not periodic[a]) else 0))
+        beyond = np.zeros((3, 2))
         for l in range(mk_start[p], mk_start[p + 1]):
             for c in range(3):
+                beyond[:] = 0.0
                 for a in range(3):
                     off = node_offset(c, a)
                     base = int(np.floor(position[p, a] / spacing[a] - off)) - B // 2 + 1
                     x = position[p, a] + mk_r[l] * mk_dir[l, a]
                     n = weights_1d(x, spacing[a], off, kind, idx, w)
+                    top = cells[a] - (1 if (c == a and not periodic[a]) else 0)
                     for m in range(n):
-                        I = wrap_index(idx[m], cells[a], periodic[a],
-                                       cells[a] - (1 if (c == a and not periodic[a]) else 0))
+                        I = wrap_index(idx[m], cells[a], periodic[a], top)
                         IDX[l, c, a, m] = I
                         W[l, c, a, m] = w[m]
                         if I < 0:
@@ -77,6 +120,27 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                             LOC[l, c, a, m] = I - 1
                         else:
                             LOC[l, c, a, m] = idx[m] - base
+                    if not periodic[a]:
+                        _reflect(l, c, a, n, idx, w, cells[a], top, base, B, IDX, W, LOC,
+                                 beyond[a])
+                # the constant part: 2 u_w times the reflected weight along the wall axis and
+                # the kernel's weight along the others (exact for walls moving on one axis)
+                aff = 0.0
+                for a in range(3):
+                    for side in range(2):
+                        IMG[l, c, a, side] = 0.0
+                        if beyond[a, side] != 0.0:
+                            rest = 1.0
+                            for b in range(3):
+                                if b != a:
+                                    sb = 0.0
+                                    for m in range(n):
+                                        if IDX[l, c, b, m] >= 0:
+                                            sb += W[l, c, b, m]
+                                    rest *= sb
+                            IMG[l, c, a, side] = beyond[a, side] * rest
+                            aff += 2.0 * wall_velocity[a, side, c] * beyond[a, side] * rest
+                AFF[l, c] = aff
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -111,8 +175,9 @@ def _spread(f, ix, iy, iz, wx, wy, wz, nx, val):
 
 @nb.njit(**_JIT)
 def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_dv, IDX, W,
-                  nx, h3, force, torque):
-    """One forcing pass over the markers of ``members``; writes the impulse per unit density."""
+                  AFF, nx, h3, force, torque, xs):
+    """One forcing pass over the markers of ``members``; writes the impulse per unit density,
+    and adds each marker's to xs[l, c]."""
     for m in prange(members.shape[0]):
         p = members[m]
         fs = np.zeros(3)
@@ -123,11 +188,12 @@ def force_markers(u, v, w, members, velocity, omega, mk_start, mk_dir, mk_r, mk_
             scale = mk_dv[l] / h3
             for c in range(3):
                 f = u if c == 0 else (v if c == 1 else w)
-                ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz)
+                ud = rigid_velocity(c, p, velocity, omega, rx, ry, rz) - AFF[l, c]
                 ix, iy, iz = IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2]
                 wx, wy, wz = W[l, c, 0], W[l, c, 1], W[l, c, 2]
                 dF = ud - _interp(f, ix, iy, iz, wx, wy, wz, nx)  # dt * F_l (seed eq. 44)
                 _spread(f, ix, iy, iz, wx, wy, wz, nx, dF * scale)
+                xs[l, c] += dF
                 val = dF * mk_dv[l]
                 fs[c] += val
                 add_moment(ts, c, rx, ry, rz, val)
