@@ -301,8 +301,8 @@ def test_the_sheared_suspension_at_the_largest_dt_closes_its_energy_budget():
     diameter, contacts and van der Waals) at 2.5 x 10^4 x 0.9 of the explicit viscous limit
     (one IMEX Euler stage, Crank–Nicolson; the advective CFL is near 0.9), sheared at 2500 1/s
     to a strain of 1, window 0.5-1: wall work = viscous dissipation + contact dissipation +
-    change of kinetic energy within 2 % of the wall work (issue acceptance; measured -0.55 %,
-    -0.45 % at 3 x 10^3 x), mu_r from the dissipation within 2 % of the wall stress's, no pair
+    change of kinetic energy within 2 % of the wall work (issue acceptance; measured -0.57 %,
+    -0.44 % at 3 x 10^3 x), mu_r from the dissipation within 2 % of the wall stress's, no pair
     overlapping by more than 1 % of the radius, no guard stop."""
     ref, sim = _suspension("crank_nicolson", 2.5e4, 4e-4, count=50, box=6e-6, cells=30,
                            scheme="euler", threads=2)
