@@ -7,7 +7,7 @@
 # past the explicit viscous limit, one implicit stage per step (scheme: euler; dt: auto, the
 # advective CFL; docs/forcing.md), the DEM sub-steps the contacts. Backward Euler, not
 # Crank–Nicolson: with the step varying, Crank–Nicolson's alternating modes grew at the walls
-# (docs/forcing.md); backward Euler damps them, at about 1 % in mu_r at CFL 0.5. Two stages: rest with the walls still until the spheres are still,
+# (docs/forcing.md); backward Euler damps them, at about 1 % in mu_r at CFL 0.5. Two stages: rest with the walls still (5 us, or until the spheres are still),
 # then shear for a strain of 0.5 (the window: the second half). Reports mu_r = <tau_wall> /
 # (mu gamma) with its spread, Krieger–Dougherty at phi and the energy budget. Cost on 2 cores
 # (benchmarks/rheology.py, docs/forcing.md): at 120^3 about 23 s per step of 3.2 us, about
@@ -34,8 +34,9 @@ dem: {max_substeps: 100000}
 forcing: {kind: direct_forcing, solver: cg}
 time: {dt: auto, cfl: 0.9, viscous: backward_euler, scheme: euler}
 stages:
-  - name: rest
-    duration: "20 us"
+  - name: rest  # short: near rest the marker solve's residual, relative to the resting flow,
+    # passed its failure bound at the third step of 3.5 us at 10 cells per diameter
+    duration: "5 us"
     until: {quantity: max_particle_speed, below: 1.0e-6, after: "1 us"}
     walls: {z: {low: {velocity: [0, 0, 0]}, high: {velocity: [0, 0, 0]}}}
   - name: shear

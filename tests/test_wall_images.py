@@ -42,12 +42,13 @@ def _moving_with_the_walls(gap_h: float, sets=()):
 
 @pytest.mark.parametrize("gap_h, sets, tol", [
     (0.3, [], 1e-6), (0.0, [], 1e-6), (0.3, ["forcing.solver=passes"], 1e-6),
+    (0.3, ["forcing.wall_nodes=wall_velocity"], 1e-6),
     (0.3, ["time.viscous=crank_nicolson", "time.scheme=euler",
            "forcing.viscous_tolerance=1e-8"], 1e-4)])
 def test_a_sphere_moving_with_the_walls_and_the_fluid_disturbs_nothing(gap_h, sets, tol):
     """The uniform flow stays uniform and the sphere keeps U, with its surface 0.3 h from the
-    wall or touching it: to 1e-6 of U with the solved marker system and with multi-direct
-    passes (measured 1e-8); inside the implicit solve at the advective CFL (about 5 x 10^4 x
+    wall or touching it: to 1e-6 of U with the solved marker system, with multi-direct
+    passes and with the nodes beyond the wall reading its velocity (measured 1e-8); inside the implicit solve at the advective CFL (about 5 x 10^4 x
     the explicit viscous limit) to 1e-4, where that solve stalls (measured 3.7e-6 with 50
     iterations, 3.4e-6 with 300)."""
     sim = _moving_with_the_walls(gap_h, sets)

@@ -44,6 +44,12 @@ class DirectForcing(ForcingScheme):
         kernel: Literal["peskin4", "roma3"] = Field("roma3", description="regularised delta kernel")
         retraction: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
             0.3, description="inward marker retraction in grid spacings (Breugem 2012: 0.3)")
+        wall_nodes: Literal["reflect", "wall_velocity"] = Field(
+            "reflect", description="kernel nodes beyond a wall: reflect reads the field "
+                                   "reflected odd about the wall (2 u_w - u at the mirror: "
+                                   "exact for a linear profile); wall_velocity reads the "
+                                   "wall's velocity there (docs/forcing.md, 'Kernels at a "
+                                   "wall')")
         solver: Literal["cg", "passes"] = Field(
             "cg", description="cg: the marker system solved to `tolerance`; passes: `iterations` "
                               "multi-direct forcing passes (Breugem 2012)")
@@ -109,7 +115,7 @@ class DirectForcing(ForcingScheme):
         marker_stencils(state.position, self.mk_start, self.mk_dir, self.mk_r, np.array(g.spacing),
                         np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel], B,
                         self.IDX, self.W, self.LOC, self.GMAP, g.wall_velocity, self.AFF,
-                        self.IMG)
+                        self.IMG, self.params.wall_nodes == "reflect")
 
     def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)
@@ -146,14 +152,16 @@ class DirectForcing(ForcingScheme):
             self.wall_impulse[...] = 0.0
 
     def _to_walls(self, x: np.ndarray) -> None:
-        """The walls' share of the marker impulses x (per unit density, (markers, 3)): a
-        marker's kernel reflected at a wall spreads -w x onto the fluid where the image lies,
-        so fluid and particle together lose 2 w x to the wall (w the reflected weight). Added
-        to ``wall_impulse[axis, side, component]``, the walls' impulse on the suspension (N s)
+        """The walls' share of the marker impulses x (per unit density, (markers, 3)): what a
+        marker's kernel would spread beyond a wall is not given to the fluid (w x, w the weight
+        beyond), and a reflected kernel spreads -w x at the image, so fluid and particle
+        together lose w x (wall_velocity) or 2 w x (reflect) to the wall. Added to
+        ``wall_impulse[axis, side, component]``, the walls' impulse on the suspension (N s)
         over the step, which the wall stresses of the rheology include."""
         if self.IMG.size and np.any(self.IMG):
-            self.wall_impulse -= 2.0 * self.rho_f * np.einsum("lcas,lc->asc", self.IMG,
-                                                              x * self.mk_dv[:, None])
+            k = 2.0 if self.params.wall_nodes == "reflect" else 1.0
+            self.wall_impulse -= k * self.rho_f * np.einsum("lcas,lc->asc", self.IMG,
+                                                            x * self.mk_dv[:, None])
 
     def state_dict(self) -> dict:
         if self.params.solver != "cg" or self._radii is None:

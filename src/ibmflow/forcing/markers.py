@@ -37,14 +37,15 @@ def sphere_markers(n: int) -> np.ndarray:
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _reflect(l, c, a, n, idx, w, na, top, base, B, IDX, W, LOC, beyond):
+def _reflect(l, c, a, n, idx, w, na, top, base, B, IDX, W, LOC, beyond, mirror):
     """Kernel nodes of marker l beyond a wall of axis a, reflected (odd about the wall, the
     no-slip and no-penetration conditions): a tangential component's node at raw index i below
     the low wall reads 2 u_w - u at its mirror 1 - i (the ghost rule of ibmflow.grid, extended),
     one above the high wall 2 u_w - u at 2 n + 1 - i; the wall-normal component's node on a wall
     is zero and one beyond reads -u at its mirror. The mirror's weight is -w, merged into the
     kernel's own node where it has one; beyond[side] sums the reflected tangential weights (the
-    2 u_w part, added by the caller)."""
+    2 u_w part, added by the caller). Without ``mirror`` a node beyond a wall reads the wall's
+    velocity instead (weight 0 on the field, beyond[side] its weight: the u_w part)."""
     for m in range(n):
         if IDX[l, c, a, m] >= 0 or w[m] == 0.0:
             continue
@@ -59,7 +60,7 @@ def _reflect(l, c, a, n, idx, w, na, top, base, B, IDX, W, LOC, beyond):
             side = 0 if raw < 1 else 1
             mir = 1 - raw if side == 0 else 2 * na + 1 - raw
             beyond[side] += w[m]
-        if mir < 1 or mir > top:
+        if not mirror or mir < 1 or mir > top:
             continue  # farther than the kernel's width beyond the wall: dropped
         merged = False
         for j in range(n):
@@ -74,7 +75,7 @@ def _reflect(l, c, a, n, idx, w, na, top, base, B, IDX, W, LOC, beyond):
 
 @nb.njit(**_JIT)
 def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, kind, B, IDX, W,
-                    LOC, GMAP, wall_velocity, AFF, IMG):
+                    LOC, GMAP, wall_velocity, AFF, IMG, mirror):
     """Per marker and component: wrapped node indices (-1 where none) and kernel weights along
     each axis, IDX[l, c, axis, :] and W[l, c, axis, :]; computed once per step (seed eqs. 41-43).
     Nodes beyond a wall are reflected (``_reflect``), so that the interpolation meets the walls'
@@ -122,7 +123,7 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                             LOC[l, c, a, m] = idx[m] - base
                     if not periodic[a]:
                         _reflect(l, c, a, n, idx, w, cells[a], top, base, B, IDX, W, LOC,
-                                 beyond[a])
+                                 beyond[a], mirror)
                 # the constant part: 2 u_w times the reflected weight along the wall axis and
                 # the kernel's weight along the others (exact for walls moving on one axis)
                 aff = 0.0
@@ -139,7 +140,8 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                                             sb += W[l, c, b, m]
                                     rest *= sb
                             IMG[l, c, a, side] = beyond[a, side] * rest
-                            aff += 2.0 * wall_velocity[a, side, c] * beyond[a, side] * rest
+                            aff += ((2.0 if mirror else 1.0) * wall_velocity[a, side, c]
+                                    * beyond[a, side] * rest)
                 AFF[l, c] = aff
 
 
