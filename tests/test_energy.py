@@ -123,3 +123,18 @@ def test_step_theta_names_where_the_viscous_term_exchanges_energy():
     assert step_theta(fluid(["time.scheme=euler", "time.viscous=backward_euler"])) == 1.0
     assert step_theta(fluid(["time.viscous=crank_nicolson"])) == pytest.approx(0.5)
     assert step_theta(fluid(["time.viscous=explicit"])) == 0.5
+
+
+def test_max_overlap_is_the_deepest_pair_or_wall_overlap_over_the_radius():
+    """Two spheres overlapping by 1 % of R and one 2 % into a wall: 0.02; apart: 0."""
+    from ibmflow.dem.packing import max_overlap
+    from ibmflow.particles import ParticleState
+
+    r = 0.5e-6
+    pos = np.array([[2e-6, 2e-6, 2e-6], [2e-6 + 1.99 * r, 2e-6, 2e-6], [5e-6, 5e-6, 0.98 * r]])
+    s = ParticleState(pos, np.zeros((3, 3)), np.zeros((3, 3)), [r] * 3, [2500.0] * 3, [0] * 3)
+    dem = DemSolver(s, [SpringDashpot.Params(normal_stiffness=K, restitution=0.9)],
+                    [8e-6] * 3, [True, True, False])
+    assert max_overlap(dem) == pytest.approx(0.02, rel=1e-9)
+    s.position[2, 2] = 1.5 * r
+    assert max_overlap(dem) == pytest.approx(0.01, rel=1e-6)

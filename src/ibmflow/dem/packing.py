@@ -28,16 +28,20 @@ def slab_volume(centre: np.ndarray, radius: np.ndarray, lo: float, hi: float) ->
     return np.maximum(prim(t1) - prim(t0), 0.0)
 
 
+def _pair_gaps(dem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Surface gap of every listed pair, and the two radii."""
+    s = dem.state
+    pairs = dem.pairs.reshape(-1, 2)
+    d = minimum_image(s.position[pairs[:, 0]] - s.position[pairs[:, 1]], dem.lengths,
+                      dem.periodic)
+    ri, rj = s.radius[pairs[:, 0]], s.radius[pairs[:, 1]]
+    return np.sqrt((d * d).sum(axis=1)) - ri - rj, ri, rj
+
+
 def contact_counts(dem) -> tuple[int, int]:
     """(sphere-sphere contacts, sphere-wall contacts) with overlapping surfaces."""
     s = dem.state
-    pairs = dem.pairs
-    npp = 0
-    if len(pairs):
-        d = minimum_image(s.position[pairs[:, 0]] - s.position[pairs[:, 1]], dem.lengths,
-                          dem.periodic)
-        gap = np.sqrt((d * d).sum(axis=1)) - s.radius[pairs[:, 0]] - s.radius[pairs[:, 1]]
-        npp = int(np.count_nonzero(gap < 0.0))
+    npp = int(np.count_nonzero(_pair_gaps(dem)[0] < 0.0))
     nw = 0
     for a in range(3):
         if not dem.periodic[a]:
@@ -50,14 +54,8 @@ def max_overlap(dem) -> float:
     """The largest overlap of two listed spheres, or of a sphere and a wall, over the smaller
     radius (0 when nothing overlaps)."""
     s = dem.state
-    pairs = dem.pairs
-    worst = 0.0
-    if len(pairs):
-        d = minimum_image(s.position[pairs[:, 0]] - s.position[pairs[:, 1]], dem.lengths,
-                          dem.periodic)
-        ri, rj = s.radius[pairs[:, 0]], s.radius[pairs[:, 1]]
-        over = (ri + rj - np.sqrt((d * d).sum(axis=1))) / np.minimum(ri, rj)
-        worst = max(worst, float(over.max()))
+    gap, ri, rj = _pair_gaps(dem)
+    worst = max(0.0, float((-gap / np.minimum(ri, rj)).max(initial=0.0)))
     for a in range(3):
         if not dem.periodic[a] and len(s):
             gap = np.minimum(s.position[:, a], dem.lengths[a] - s.position[:, a])
