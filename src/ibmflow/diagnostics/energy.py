@@ -66,11 +66,16 @@ def dissipation(velocity, grid, mu: float) -> float:
     return mu * grid.cell_volume * total
 
 
+def wall_area(grid, a: int) -> float:
+    """Area of one wall normal to axis a."""
+    return float(np.prod([grid.lengths[b] for b in range(3) if b != a]))
+
+
 def wall_power(stresses: np.ndarray, axes, grid) -> float:
     """P_h from WallHistory's stresses (6 per wall axis: low c0..c2, high c0..c2)."""
     p = 0.0
     for k, a in enumerate(axes):
-        area = float(np.prod([grid.lengths[b] for b in range(3) if b != a]))
+        area = wall_area(grid, a)
         low, high = stresses[6 * k:6 * k + 3], stresses[6 * k + 3:6 * k + 6]
         p += area * float(high @ grid.wall_velocity[a, 1] - low @ grid.wall_velocity[a, 0])
     return p

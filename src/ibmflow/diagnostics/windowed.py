@@ -193,9 +193,10 @@ class WallHistory(_Rows):
         imp = getattr(getattr(sim.forcing, "scheme", None), "wall_impulse", None)
         if imp is None or dt <= 0.0:
             return out
-        g = self.grid
+        from ibmflow.diagnostics.energy import wall_area
+
         for k, a in enumerate(self.axes):
-            area = float(np.prod([g.lengths[b] for b in range(3) if b != a]))
+            area = wall_area(self.grid, a)
             out[6 * k:6 * k + 3] = -imp[a, 0] / (dt * area)
             out[6 * k + 3:6 * k + 6] = imp[a, 1] / (dt * area)
         return out

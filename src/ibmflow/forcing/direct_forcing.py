@@ -114,8 +114,11 @@ class DirectForcing(ForcingScheme):
             self.GMAP = np.full(shape, -1, np.int64)
         marker_stencils(state.position, self.mk_start, self.mk_dir, self.mk_r, np.array(g.spacing),
                         np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel], B,
-                        self.IDX, self.W, self.LOC, self.GMAP, g.wall_velocity, self.AFF,
-                        self.IMG, self.params.wall_nodes == "reflect")
+                        self.IDX, self.W, self.LOC, self.GMAP, self.IMG,
+                        self.params.wall_nodes == "reflect")
+        # the interpolation's constant part at walls: sum W u + AFF is the velocity at a marker
+        self.AFF[...] = self._image_factor() * np.einsum("lcas,asc->lc", self.IMG,
+                                                         g.wall_velocity)
 
     def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)
@@ -138,8 +141,8 @@ class DirectForcing(ForcingScheme):
         self.IDX = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
         self.LOC = np.full((self.mk_r.size, 3, 3, nk), -1, np.int64)
         self.W = np.zeros((self.mk_r.size, 3, 3, nk))
-        self.AFF = np.zeros((self.mk_r.size, 3))  # the walls' constant part (marker_stencils)
-        self.IMG = np.zeros((self.mk_r.size, 3, 3, 2))  # and the images' weights
+        self.IMG = np.zeros((self.mk_r.size, 3, 3, 2))  # weights beyond walls (marker_stencils)
+        self.AFF = np.zeros((self.mk_r.size, 3))  # and the constant part they give
         self._iters = np.zeros(len(state.radius), np.int64)
         self._X = np.zeros((3, self.mk_r.size, 3))  # cg: last marker solution per RK stage
         self._X_adt = np.zeros(3)
@@ -151,6 +154,11 @@ class DirectForcing(ForcingScheme):
         if stage == 0:
             self.wall_impulse[...] = 0.0
 
+    def _image_factor(self) -> float:
+        """What a node beyond a wall reads, per unit of its weight: 2 u_w - u at the mirror
+        (reflect), or u_w (wall_velocity)."""
+        return 2.0 if self.params.wall_nodes == "reflect" else 1.0
+
     def _to_walls(self, x: np.ndarray) -> None:
         """The walls' share of the marker impulses x (per unit density, (markers, 3)): what a
         marker's kernel would spread beyond a wall is not given to the fluid (w x, w the weight
@@ -159,9 +167,8 @@ class DirectForcing(ForcingScheme):
         ``wall_impulse[axis, side, component]``, the walls' impulse on the suspension (N s)
         over the step, which the wall stresses of the rheology include."""
         if self.IMG.size and np.any(self.IMG):
-            k = 2.0 if self.params.wall_nodes == "reflect" else 1.0
-            self.wall_impulse -= k * self.rho_f * np.einsum("lcas,lc->asc", self.IMG,
-                                                            x * self.mk_dv[:, None])
+            self.wall_impulse -= self._image_factor() * self.rho_f * np.einsum(
+                "lcas,lc->asc", self.IMG, x * self.mk_dv[:, None])
 
     def state_dict(self) -> dict:
         if self.params.solver != "cg" or self._radii is None:

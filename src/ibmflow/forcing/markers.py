@@ -75,15 +75,15 @@ def _reflect(l, c, a, n, idx, w, na, top, base, B, IDX, W, LOC, beyond, mirror):
 
 @nb.njit(**_JIT)
 def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, kind, B, IDX, W,
-                    LOC, GMAP, wall_velocity, AFF, IMG, mirror):
+                    LOC, GMAP, IMG, mirror):
     """Per marker and component: wrapped node indices (-1 where none) and kernel weights along
     each axis, IDX[l, c, axis, :] and W[l, c, axis, :]; computed once per step (seed eqs. 41-43).
     Nodes beyond a wall are reflected (``_reflect``), so that the interpolation meets the walls'
     boundary conditions: a marker near a wall moving with it sees the wall's velocity, not the
-    part of it its interior nodes carry. AFF[l, c] is the interpolation's constant part, the
-    reflected weight times 2 u_w (interpolated velocity = sum W u + AFF); IMG[l, c, a, side]
-    that weight (the reflected weight along the wall axis times the kernel's along the
-    others), with which the images carry a marker's impulse to the wall. LOC holds the same
+    part of it its interior nodes carry. IMG[l, c, a, side] is the weight beyond the wall (the
+    weight beyond along the wall axis times the kernel's along the others): the
+    interpolation's constant part is that times u_w (twice that, reflected), and with it the
+    images carry a marker's impulse to the wall (``DirectForcing``). LOC holds the same
     nodes as indices into a particle's local box of B nodes per axis (the wrapped interior
     index where a periodic axis is shorter than the box), for the marker system's matrix-free
     products; GMAP[p, c, axis, i] the field index of the box's node i (-1 outside a wall)."""
@@ -124,9 +124,8 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                     if not periodic[a]:
                         _reflect(l, c, a, n, idx, w, cells[a], top, base, B, IDX, W, LOC,
                                  beyond[a], mirror)
-                # the constant part: 2 u_w times the reflected weight along the wall axis and
-                # the kernel's weight along the others (exact for walls moving on one axis)
-                aff = 0.0
+                # the weight beyond each wall, times the kernel's along the other axes (the
+                # constant part it gives is exact for walls moving on one axis)
                 for a in range(3):
                     for side in range(2):
                         IMG[l, c, a, side] = 0.0
@@ -140,9 +139,6 @@ def marker_stencils(position, mk_start, mk_dir, mk_r, spacing, periodic, cells, 
                                             sb += W[l, c, b, m]
                                     rest *= sb
                             IMG[l, c, a, side] = beyond[a, side] * rest
-                            aff += ((2.0 if mirror else 1.0) * wall_velocity[a, side, c]
-                                    * beyond[a, side] * rest)
-                AFF[l, c] = aff
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
