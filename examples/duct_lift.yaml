@@ -15,7 +15,10 @@ description: lift on a sphere at a fixed lateral position in square-duct flow (s
 domain:
   lengths: ["10 um", "10 um", "10 um"]
   cells: [80, 80, 80]
-  boundaries: {x: periodic, y: wall, z: wall}
+  boundaries:  # the walls' velocities: zero in the lab; -U in a frame moving with the sphere
+    x: periodic
+    y: {kind: wall, low: {velocity: [0, 0, 0]}, high: {velocity: [0, 0, 0]}}
+    z: {kind: wall, low: {velocity: [0, 0, 0]}, high: {velocity: [0, 0, 0]}}
 fluid: {density: "0.998 g/cm^3", viscosity: "1.002 mPa s"}
 driving: {kind: bulk_velocity, axis: x, value: 0.957904}
 initial: {kind: duct, bulk_velocity: 0.957904}

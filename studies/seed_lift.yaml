@@ -25,11 +25,20 @@ vary:
   forcing.kind: [volume_fraction, direct_forcing, ghost_cell]
 derive:
   u_max: "Re * fluid.viscosity / (fluid.density * D_h)"
-  driving.value: "u_max / umax_over_ubulk"
+  # the grid moves with the sphere's starting velocity (docs/forcing.md, "Lift in a frame
+  # moving with the sphere"): the four walls slide at -frame_u, the bulk velocity is shifted
+  # alike and the sphere starts at rest on the grid; the lift is frame-independent, the
+  # discretisation error of a sphere crossing the grid is not
+  frame_u: "u_max * (1 - z_over_h^2)"
+  driving.value: "u_max / umax_over_ubulk - frame_u"
   initial.bulk_velocity: "driving.value"
+  domain.boundaries.y.low.velocity.0: "-frame_u"
+  domain.boundaries.y.high.velocity.0: "-frame_u"
+  domain.boundaries.z.low.velocity.0: "-frame_u"
+  domain.boundaries.z.high.velocity.0: "-frame_u"
   particles.groups.0.items.0.radius: "d / 2"
   particles.groups.0.items.0.position.2: "h * (1 + z_over_h)"
-  particles.groups.0.items.0.velocity.0: "u_max * (1 - z_over_h^2)"
+  particles.groups.0.items.0.velocity.0: "u_max * (1 - z_over_h^2) - frame_u"
   particles.groups.0.items.0.angular_velocity.1: "-u_max * z_over_h / h"
 metrics:
   f_L: diagnostics.reference.f_L_z

@@ -311,3 +311,37 @@ def test_the_sheared_suspension_at_the_largest_dt_closes_its_energy_budget():
     assert abs(e["residual_relative"]) < 0.02, e
     assert e["mu_r_dissipation"] == pytest.approx(ref["mu_r"], rel=0.02)
     assert e["max_overlap_over_radius"] < 0.01
+
+
+def test_the_scene_speed_scale_covers_every_stage_s_walls_and_the_particles():
+    """The floor of the implicit marker solve's reference velocity (``SPEED_FLOOR`` of it): the
+    seed's rheology case rests with its walls still, then shears at +-15 mm/s; the scale is
+    15 mm/s from the start, so the resting stage's solve is measured against 15 um/s and not
+    against a flow that is round-off of the adhesion's free flight."""
+    from ibmflow.timestep import scene_speed_scale
+
+    sim = Simulation(load_scene(EXAMPLES / "seed_rheology.yaml",
+                                ["domain.cells=[24,24,24]", "particles.groups.0.count=4"]), 1)
+    assert np.max(np.abs(sim.grid.wall_velocity)) == 0.0  # the rest stage's walls
+    assert sim.forcing.scheme.speed_scale == pytest.approx(15e-3, rel=1e-12)
+    for v, w, scale in ((0.0, 0.0, 0.0), (-0.5, 0.0, 0.5), (0.0, 2.0, 1.0)):
+        scene = load_scene(EXAMPLES / "settling_sphere.yaml", [  # radius 0.5, walls at rest
+            "domain.cells=[8,8,24]", f"particles.groups.0.items.0.velocity=[0,0,{v}]",
+            f"particles.groups.0.items.0.angular_velocity=[{w},0,0]"])
+        sim = Simulation(scene, 1)
+        assert scene_speed_scale(scene, sim.grid, sim.particles) == pytest.approx(scale)
+
+
+def test_the_resting_seed_suspension_meets_its_marker_solve_at_a_quarter_of_the_cfl():
+    """The seed's 400 spheres (8 cells per diameter) resting with adhesion at CFL 0.225: the
+    flow at the markers is 1e-3 of the loads' free flight there, and measured against it the
+    solve stopped the run at step 2 at relative residual 0.498 (slip 0.06 um/s) before the
+    scene's speed floor. Now it goes on, and the rheology reference says that a run ending at
+    rest has no shear rate instead of dividing by it."""
+    scene = load_scene(EXAMPLES / "seed_rheology.yaml",
+                       ["domain.cells=[96,96,96]", "time.cfl=0.225", "time.steps=3"])
+    sim = Simulation(scene, 2)
+    ref = sim.run()["diagnostics"]["reference"]
+    assert sim.step_count == 3 and sim.stop_reason != "unstable"
+    assert sim.forcing.scheme.solve_stats[3] < 0.1  # the failure threshold (MARKER_FAILURE)
+    assert ref["shear_rate"] == 0.0 and "no shear rate" in ref["note"]

@@ -83,9 +83,11 @@ def _particles(m: Model, scene: BaseScene) -> None:
     if m.fluid is not None:
         from ibmflow.diagnostics.windowed import ParticleHistory, group_slices
         from ibmflow.forcing.coupling import ParticleCoupling
+        from ibmflow.timestep import scene_speed_scale
 
         cls = REGISTRIES["forcing"].get(scene.forcing.kind)
         scheme = cls(scene.forcing, m.grid, m.rho)
+        scheme.speed_scale = scene_speed_scale(scene, m.grid, m.particles)
         m.coupling = ParticleCoupling(scheme, m.particles, m.fluid, m.rho, scene.gravity,
                                       scene.forcing.virtual_mass)
         if m.dem is not None:  # the DEM's sub-steps take the implicit drag

@@ -116,3 +116,19 @@ def _driving_velocity_scale(scene, grid) -> float:
         if walls:  # plane Poiseuille maximum, an upper bound for any duct of that height
             scales.append(abs(scene.driving.value) * min(walls) ** 2 / (8 * scene.fluid.viscosity))
     return max(scales)
+
+
+def scene_speed_scale(scene, grid, particles) -> float:
+    """The largest speed the scene imposes over its run: the driving's bound, the walls of
+    every stage, the particles' initial surface speeds |u| + |w| r."""
+    scales = [_driving_velocity_scale(scene, grid)]
+    walls = [getattr(scene.domain.boundaries, a) for a in "xyz"]
+    walls = [w for w in walls if getattr(w, "kind", None) == "wall"]
+    walls += [w for stage in scene.stages for w in stage.walls.values()]
+    scales += [max(abs(float(c)) for c in side.velocity)
+               for w in walls for side in (w.low, w.high) if side is not None]
+    if particles is not None and len(particles):
+        speed = (np.linalg.norm(particles.velocity, axis=1)
+                 + np.linalg.norm(particles.angular_velocity, axis=1) * particles.radius)
+        scales.append(float(speed.max()))
+    return max(scales)

@@ -313,7 +313,6 @@ class ShearRheologyReference:
         g, hist = sim.grid, sim.wall_history
         (a,) = [k for k in range(3) if not g.periodic[k]]
         du = g.wall_velocity[a, 1] - g.wall_velocity[a, 0]
-        e = du / np.linalg.norm(du)
         shear = float(np.linalg.norm(du)) / g.lengths[a]
         mu = sim.scene.fluid.viscosity
         st = sim.particles
@@ -321,6 +320,11 @@ class ShearRheologyReference:
         kd = krieger_dougherty(phi, params.phi_max, params.intrinsic_viscosity)
         out = {"shear_rate": shear, "phi": phi, "mu_r_krieger_dougherty": kd,
                "mu_r_einstein": 1.0 + 2.5 * phi}
+        if shear == 0.0:  # the run ended in a stage whose walls are at rest (a rest stage)
+            out["window"] = {"steps": 0}
+            out["note"] = "the walls are at rest in the stage the run ended in: no shear rate"
+            return out
+        e = du / np.linalg.norm(du)
         mask = hist.window(sim.averaging)
         if not np.any(mask):
             out["window"] = {"steps": 0}

@@ -49,6 +49,7 @@ class ForcingScheme:
         self.params = params
         self.grid = grid
         self.rho_f = rho_f
+        self.speed_scale = 0.0  # the scene's largest imposed speed (set by the model)
 
     # the fluid solver adds the last pressure gradient to the predicted velocity before forcing
     # (Uhlmann 2005): right for schemes that force a thin shell; a scheme that overwrites whole

@@ -18,6 +18,11 @@ PRECONDITIONER_ITERATIONS = 16
 # it stops when this many iterations brought no smaller residual (a crowded suspension's
 # residual levels off near 1e-3 and then wanders: docs/forcing.md)
 STALLED = 6
+# the flow's velocities at the markers, the reference of the relative residual, count no
+# smaller than this fraction of the scene's largest imposed speed (``speed_scale``): at
+# rest the loads' free flight (adhesion) dominates b and the flow there is 1e-3 of it, a
+# reference no solve meets to 1e-3 (a resting suspension failed at 0.5, slip 0.06 um/s)
+SPEED_FLOOR = 1e-3
 
 
 def apply_implicit(df, fields, state, adt, groups):
@@ -165,13 +170,16 @@ def apply_implicit(df, fields, state, adt, groups):
     # the tolerance is relative to the flow's velocities at the markers (the predicted
     # field, the particles' motion at the step's start), not to |b|: past the relaxation
     # time the loads' free flight F dt / m dominates b, and a residual relative to it
-    # leaves errors of many times the flow's speed
+    # leaves errors of many times the flow's speed; at rest the floor SPEED_FLOOR of the
+    # scene's speed stands in for the flow
     rest = np.where(ok, state.velocity[owner] + np.cross(state.angular_velocity[owner], rvec),
                     0.0)
     seen_star = np.where(ok, target - b, 0.0)  # S P u*
     flow = dot(seen_star, seen_star) + dot(rest, rest)
     bb = dot(b, b)
     bb = min(bb, flow) if flow > 0.0 else bb  # the reference of the relative residual
+    floor = (SPEED_FLOOR * df.speed_scale) ** 2 * float(np.sum(dvol))
+    bb = max(bb, floor) if bb > 0.0 else bb
     x = np.where(ok, warm * df._X[k], 0.0)
     if rigid_start is not None and bb > 0.0:
         x = rigid_start(x)
