@@ -6,12 +6,13 @@ middle of the top wall, for each scheme, and prints the windowed f_L = F_L D_h^2
 (mean over the second half of the run, its spread and drift) and the zero crossing z_eq/h from
 the quadratic through the three positions (seed: 0.58).
 
-``--frame particle`` (the default) computes each position in a frame moving along the flow at
-the undisturbed local velocity there: the four walls slide at -u, the bulk velocity and the
-initial profile are shifted alike, and the sphere stays nearly still on the grid. Forces are
-frame-independent; the discretisation is not: a sphere crossing the grid (``--frame lab``)
-carries an error linear in its speed across the grid and a 5-10x larger step-to-step spread
-(docs/forcing.md, "Lift in a frame moving with the sphere").
+``--frame particle`` computes each position in a frame moving along the flow at the undisturbed
+local velocity there: the four walls slide at -u, the bulk velocity and the initial profile are
+shifted alike, and the sphere stays nearly still on the grid. Forces are frame-independent; the
+discretisation is not: a sphere crossing the grid (``--frame lab``, the default) carries an
+error linear in its speed across the grid, one nearly still on it the bias of its place in the
+cell, large for volume fraction and ghost cell at 5 cells per diameter (docs/forcing.md, "Lift
+in a frame moving with the sphere").
 
     python benchmarks/seed_lift_profile.py [--schemes a,b] [--positions 0.5,0.6,0.7]
                                            [--cells 80,80,80] [--length 8] [--end 7e-6]
@@ -81,7 +82,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--length", type=float, default=None,
                     help="periodic length in diameters (default: the example's, 8)")
-    ap.add_argument("--frame", choices=("lab", "particle"), default="particle",
+    ap.add_argument("--frame", choices=("lab", "particle"), default="lab",
                     help="grid frame: at rest with the walls, or moving with the local flow")
     ap.add_argument("--json", default=None, help="also write the rows here")
     a = ap.parse_args()

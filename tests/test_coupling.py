@@ -136,11 +136,9 @@ def test_seed_lift_signs_at_5_cells_per_diameter(kind):
 @pytest.mark.slow
 def test_seed_equilibrium_position():
     """Seed ch. 5, Re = 20, d = 1.25 um, 10 cells per diameter, periodic length 8 d, window
-    t = 3.5-7 us, in the frame moving with the sphere's start velocity u (docs/forcing.md, "Lift
-    in a frame moving with the sphere"): the lift points to the wall at z/h = 0.6 and to the
-    centre at 0.7; z_eq/h, interpolated between them, is within 0.05 of the seed's 0.58 in
-    every scheme, and the schemes agree within 0.03 (the issue's tolerances). About 20
-    minutes on 2 cores."""
+    t = 3.5-7 us: the lift points to the wall at z/h = 0.6 and to the centre at 0.7; z_eq/h,
+    interpolated between them, is within 0.05 of the seed's 0.58 in every scheme, and the
+    schemes agree within 0.03 (the issue's tolerances). About 20 minutes on 2 cores."""
     from ibmflow.fluid.analytic import square_duct_line
 
     zeq = {}
@@ -148,13 +146,9 @@ def test_seed_equilibrium_position():
         f = []
         for zh in (0.6, 0.7):
             u, om = square_duct_line(zh, 10e-6, 2.09626 * 0.957904)
-            walls = [f"domain.boundaries.{a}.{side}.velocity=[{-u},0,0]"
-                     for a in "yz" for side in ("low", "high")]
-            scene = load_scene(EXAMPLES / "duct_lift.yaml", walls + [
-                f"forcing.kind={kind}", f"driving.value={0.957904 - u}",
-                f"initial.bulk_velocity={0.957904 - u}",
-                f"particles.groups.0.items.0.position=[5e-6,5e-6,{5e-6 * (1 + zh)}]",
-                "particles.groups.0.items.0.velocity=[0,0,0]",
+            scene = load_scene(EXAMPLES / "duct_lift.yaml", [
+                f"forcing.kind={kind}", f"particles.groups.0.items.0.position=[5e-6,5e-6,{5e-6 * (1 + zh)}]",
+                f"particles.groups.0.items.0.velocity=[{u},0,0]",
                 f"particles.groups.0.items.0.angular_velocity=[0,{om},0]"])
             f.append(Simulation(scene, 2).run()["diagnostics"]["reference"]["f_L_z"])
         assert f[0] > 0 > f[1], (kind, f)

@@ -381,9 +381,9 @@ STUDIES = Path(__file__).resolve().parents[1] / "studies"
 def test_the_seed_lift_studies_plan_the_seed_s_case(tmp_path, name, grid, searches, radius, cells):
     """studies/seed_lift*.yaml: Re from u_max and D_h (seed eq. 5; Re 20 gives duct_lift's own
     bulk velocity, u_max = 2.09626 u_bulk), the sphere of the seed's size at z/h on the line to
-    the middle of the top wall, 10 (coarse: 5) cells per diameter, every scheme, in a frame
-    moving with the sphere's start velocity; planned without running anything, every point's
-    scene valid."""
+    the middle of the top wall, 10 (coarse: 5) cells per diameter, every scheme, the walls and
+    flow rate shifted by the grid's speed frame_u; planned without running anything, every
+    point's scene valid."""
     from ibmflow.study.config import load_study
     from ibmflow.study.engine import Engine
     from ibmflow.study.plan import Planner
@@ -400,11 +400,11 @@ def test_the_seed_lift_studies_plan_the_seed_s_case(tmp_path, name, grid, search
         d = p.derived
         re = p.params["Re"]
         assert d["u_max"] * 0.998e3 * 10e-6 / 1.002e-3 == pytest.approx(re, rel=1e-9)
-        # the grid moves with the sphere's start velocity: walls and bulk velocity shifted alike
-        frame = d["u_max"] * (1 - p.params["z_over_h"] ** 2)
-        assert d["frame_u"] == pytest.approx(frame, rel=1e-12)
+        # the grid moves at frame_u (0: the lab): walls and bulk velocity shifted alike
+        frame = d["frame_u"]
         assert (d["driving.value"] + frame) * 2.09626 == pytest.approx(d["u_max"], rel=1e-12)
-        assert abs(d["particles.groups.0.items.0.velocity.0"]) < 1e-12 * d["u_max"]
+        assert d["particles.groups.0.items.0.velocity.0"] + frame == pytest.approx(
+            d["u_max"] * (1 - p.params["z_over_h"] ** 2), rel=1e-12)
         for ax in "yz":
             for side in ("low", "high"):
                 assert d[f"domain.boundaries.{ax}.{side}.velocity.0"] == -d["frame_u"]
