@@ -37,8 +37,7 @@ dem: {max_substeps: 100000}
 forcing: {kind: direct_forcing, solver: cg, retraction: 0.4}
 time: {dt: auto, cfl: 0.9, viscous: backward_euler, scheme: euler}
 stages:
-  - name: rest  # short: near rest the marker solve's residual, relative to the resting flow,
-    # passed its failure bound at the third step of 3.5 us at 10 cells per diameter
+  - name: rest  # 5 us: the figures of docs/forcing.md were measured so (longer rests run too)
     duration: "5 us"
     until: {quantity: max_particle_speed, below: 1.0e-6, after: "1 us"}
     walls: {z: {low: {velocity: [0, 0, 0]}, high: {velocity: [0, 0, 0]}}}
