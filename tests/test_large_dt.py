@@ -343,5 +343,7 @@ def test_the_resting_seed_suspension_meets_its_marker_solve_at_a_quarter_of_the_
     sim = Simulation(scene, 2)
     ref = sim.run()["diagnostics"]["reference"]
     assert sim.step_count == 3 and sim.stop_reason != "unstable"
-    assert sim.forcing.scheme.solve_stats[3] < 0.1  # the failure threshold (MARKER_FAILURE)
+    from ibmflow.forcing.direct_forcing import MARKER_FAILURE
+
+    assert sim.forcing.scheme.solve_stats[3] < MARKER_FAILURE  # the worst residual
     assert ref["shear_rate"] == 0.0 and "no shear rate" in ref["note"]
