@@ -254,3 +254,25 @@ def test_the_compare_plot_labels_each_point_with_its_resolution():
     fig = figure([("runs", runs[:1], math.nan)], "t", None, plt)
     assert len(fig.axes[0].texts) == 0
     plt.close(fig)
+
+
+def test_a_run_stopped_while_it_starts_is_interrupted_not_failed(tmp_path):
+    """SIGINT in a child's first second reaches Python's import machinery or pydantic's schema
+    build, which turn it into their own error (exit status 1, seen in a study's CI run): a stopped
+    child without a summary is interrupted, so a resumed study runs it again; one that had written
+    its summary is ok; exit status 1 without a stop stays a failure."""
+    from ibmflow.runner import case_result
+
+    log = "ibmflow run ...\npydantic_core.SchemaError: KeyboardInterrupt\n"
+    (tmp_path / "log.txt").write_text(log)
+    assert case_result(1, "stopped", tmp_path).status == "interrupted"
+    assert case_result(-2, "stopped", tmp_path).status == "interrupted"
+    assert case_result(-9, "stopped", tmp_path).status == "killed"  # outlasted the grace time
+    failed = case_result(1, "", tmp_path)
+    assert failed.status == "failed" and "SchemaError" in failed.message
+    (tmp_path / "summary.json").write_text(json.dumps({"steps": 3}))
+    assert case_result(-2, "stopped", tmp_path).status == "ok"
+    assert case_result(-2, "stopped", tmp_path).summary == {"steps": 3}
+    (tmp_path / "summary.json").write_text(json.dumps({"steps": 2, "interrupted": "SIGINT",
+                                                       "checkpoint": "c"}))
+    assert case_result(130, "stopped", tmp_path).status == "interrupted"

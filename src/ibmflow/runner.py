@@ -98,23 +98,31 @@ def run_case(scene: str, sets: list[str], folder: Path, threads: int, timeout: f
         log.flush()
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
         how = wait_child(proc, timeout, stop)
-    res = CaseResult("pending", proc.returncode)
+    return case_result(proc.returncode, how, folder, timeout)
+
+
+def case_result(rc: int | None, how: str, folder: Path, timeout: float | None = None) -> CaseResult:
+    """What came of a child that ended with ``rc`` (``how`` from ``wait_child``), from its exit
+    status and the summary.json it left in ``folder``."""
+    res = CaseResult("pending", rc)
     if how == "timeout":
         res.status, res.message = "timeout", f"no result within {timeout:g} s (killed)"
         return res
     summary = folder / "summary.json"
-    if res.rc == 0 and summary.exists():
-        res.summary = json.loads(summary.read_text())
-        res.status = "ok"
+    done = json.loads(summary.read_text()) if summary.exists() else None
+    if done is not None and (res.rc == 0 or how == "stopped" and "interrupted" not in done):
+        res.summary, res.status = done, "ok"  # stopped after it wrote its last result
     elif res.rc == 130:
         res.status = "interrupted"
-        if summary.exists():
-            res.summary = json.loads(summary.read_text())
+        if done is not None:
+            res.summary = done
             res.message = (f"stopped at step {res.summary.get('steps')}; continue it with "
                            f"--restart {res.summary.get('checkpoint')}")
         else:
             res.message = "stopped before its first step"
-    elif how == "stopped" and res.rc == -signal.SIGINT:  # before it could catch the signal
+    elif how == "stopped" and res.rc != -signal.SIGKILL and done is None:
+        # SIGINT while the child was still starting: Python's import machinery and pydantic's
+        # schema build turn the KeyboardInterrupt into their own errors (exit status 1)
         res.status, res.message = "interrupted", "stopped before its first step"
     elif res.rc is not None and res.rc < 0:
         res.status = "killed"
