@@ -30,7 +30,8 @@ particles:
 interactions:
   - {kind: spring_dashpot, normal_stiffness: "1 N/m", restitution: 0.9, friction: 0.3}
   - {kind: van_der_waals, hamaker: 1.0e-22, cutoff: "0.4 nm", outer_range: "20 nm"}
-dem: {max_substeps: 100000}
+# at 10 1/s an outer step of about 1 ms holds 4e5 contact sub-steps (2.5 ns each) at 96^3
+dem: {max_substeps: 1000000}
 # markers retracted 0.4 h, not the default 0.35 h: the observable is the spheres' stresslet, and at
 # 10 cells per diameter 0.4 h cuts its error from 6.8 % to 4.0 % of mu_r - 1 (docs/forcing.md,
 # "Marker retraction")

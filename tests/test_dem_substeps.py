@@ -214,3 +214,30 @@ def test_screened_double_layer_is_van_der_waals():
     assert out[0][2] == out[1][2]
     assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
     assert out[0][1][0, 0] < 0  # rebounded
+
+
+def test_past_the_viscous_limit_the_bound_is_the_advective_step():
+    """Direct forcing inside a backward-Euler solve steps at the advective CFL, far past the
+    explicit viscous limit: the sub-step bound is checked at load against cfl x sqrt(3) /
+    sum(U / h) with U the sliding walls' speed (``TimeStepControl._auto``), not against the
+    viscous limit (which once let a 10 1/s shear pass the load and stop after its rest stage)."""
+    u, box, n = 60e-6, 4e-6, 16
+    d = {"domain": {"lengths": [box] * 3, "cells": n,
+                    "boundaries": {"z": {"kind": "wall", "low": {"velocity": [-u, 0, 0]},
+                                         "high": {"velocity": [u, 0, 0]}}}},
+         "fluid": {"density": "1000 kg/m^3", "viscosity": "8.5 mPa s"},
+         "particles": {"groups": [{"kind": "list", "items": [
+             {"position": ["2 um", "2 um", "2 um"], "radius": "0.5 um",
+              "density": "2500 kg/m^3"}]}]},
+         "forcing": {"kind": "direct_forcing", "solver": "cg"},
+         "interactions": [DRY["interactions"][0]],
+         "time": {"steps": 2, "dt": "auto", "cfl": 0.9, "viscous": "backward_euler",
+                  "scheme": "euler"}}
+    dt = 0.9 * math.sqrt(3) / (3 * u / (box / n))  # RK3's imaginary-axis bound sqrt(3)
+    assert dt > 1e4 * viscous_dt_limit(Grid((n,) * 3, (box,) * 3, (True, True, False)), 8.5e-6)
+    need = substeps(dt, 1.0, M)  # a sphere on a wall: m* = m
+    d["dem"] = {"max_substeps": need - 1}
+    with pytest.raises(ConfigError, match=f"needs {need} DEM sub-steps .* advective limit"):
+        load_scene(d)
+    d["dem"] = {"max_substeps": need}
+    load_scene(d)

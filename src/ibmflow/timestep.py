@@ -22,7 +22,7 @@ class TimeStepControl:
         self.scene = scene
         m = model
         self.viscous_limit = viscous_dt_limit(m.grid, m.nu) if m.fluid else math.inf
-        self.velocity_scale = _driving_velocity_scale(scene, m.grid) if m.fluid else 0.0
+        self.velocity_scale = driving_velocity_scale(scene, m.grid) if m.fluid else 0.0
         # dt: auto within the explicit viscous limit (explicit diffusion, or a forcing that
         # an implicit viscous step holds to that limit)
         self.held_viscous = scene.time.viscous == "explicit"
@@ -106,7 +106,7 @@ def _particle_rate(sim, hmin: float) -> float:
     return rate
 
 
-def _driving_velocity_scale(scene, grid) -> float:
+def driving_velocity_scale(scene, grid) -> float:
     """A velocity bound known before the flow develops (for dt: auto from rest)."""
     scales = [float(np.max(np.abs(grid.wall_velocity)))]
     if scene.driving.kind == "bulk_velocity":
@@ -121,7 +121,7 @@ def _driving_velocity_scale(scene, grid) -> float:
 def scene_speed_scale(scene, grid, particles) -> float:
     """The largest speed the scene imposes over its run: the driving's bound, the walls of
     every stage, the particles' initial surface speeds |u| + |w| r."""
-    scales = [_driving_velocity_scale(scene, grid)]
+    scales = [driving_velocity_scale(scene, grid)]
     walls = [getattr(scene.domain.boundaries, a) for a in "xyz"]
     walls = [w for w in walls if getattr(w, "kind", None) == "wall"]
     walls += [w for stage in scene.stages for w in stage.walls.values()]
