@@ -28,6 +28,7 @@ metrics:
   mu_r: diagnostics.reference.mu_r
   mu_r_std: diagnostics.reference.mu_r_std
   phi: diagnostics.reference.phi
+  mu_r_kd_envelope: diagnostics.reference.mu_r_krieger_dougherty_envelope
   cost: run_time_s
 figures:
   - {x: shear_rate, y: mu_r, lines: particles.groups.0.inner_diameter, error: mu_r_std, logx: true, name: mu_r}

@@ -75,3 +75,31 @@ def test_rheology_needs_sliding_walls():
         load_scene({"name": "c", "domain": {"lengths": [1, 1, 1], "cells": [4, 4, 8],
                     "boundaries": {"z": "wall"}}, "fluid": {"density": 1, "viscosity": 1},
                     "time": {"steps": 2}, "reference": {"kind": "shear_rheology"}})
+
+
+def test_an_aggregate_is_also_compared_as_one_solid_sphere(tmp_path):
+    """With an aggregate group the reference adds Krieger–Dougherty at phi_envelope, the
+    aggregate counted as one solid sphere of its outer diameter (the seed, ch. 6: at 10 1/s both
+    aggregates give that value); a list of spheres beside it counts as itself. A scene without
+    aggregates has no such entry."""
+    import h5py
+
+    idx = np.array(list(np.ndindex(5, 5, 5)), float)
+    packing = tmp_path / "pk.h5"
+    with h5py.File(packing, "w") as f:
+        f.create_dataset("position", data=(idx + 0.5) * 0.11)
+        f.create_dataset("radius", data=0.05)
+    lone = {"position": [0.1, 0.1, 0.5], "radius": 0.05, "density": 2.0, "constraint": "fixed"}
+    groups = [{"kind": "aggregate", "packing": str(packing), "outer_diameter": 0.45,
+               "density": 2.0, "constraint": "fixed"}, {"kind": "list", "items": [lone]}]
+    sets = ["time.steps=1", "forcing.kind=volume_fraction"]
+    ref = Simulation(_couette(sets, {"groups": groups}, cells=(8, 8, 8)),
+                     1).run()["diagnostics"]["reference"]
+    spheres = ref["phi"] / (4 / 3 * np.pi * 0.05**3)  # box volume 1
+    assert spheres == pytest.approx(round(spheres)) and round(spheres) > 20
+    envelope = np.pi / 6 * 0.45**3 + 4 / 3 * np.pi * 0.05**3
+    assert ref["phi_envelope"] == pytest.approx(envelope, rel=1e-12)
+    assert ref["mu_r_krieger_dougherty_envelope"] == pytest.approx(krieger_dougherty(envelope))
+    plain = Simulation(_couette(sets, {"groups": groups[1:]}, cells=(8, 8, 8)),
+                       1).run()["diagnostics"]["reference"]
+    assert "phi_envelope" not in plain

@@ -272,6 +272,19 @@ def krieger_dougherty(phi: float, phi_max: float = 0.63, intrinsic: float = 2.5)
     return float((1.0 - phi / phi_max) ** (-intrinsic * phi_max))
 
 
+def _aggregate_envelopes(scene) -> float | None:
+    """The volume the scene's aggregates add when each counts as a solid sphere of its outer
+    diameter (the seed's reference for aggregates that rotate rigidly, ch. 6): the outer
+    spheres' volume less their spheres'; None without aggregate groups."""
+    from ibmflow.config.particles import AggregateGroup
+
+    groups = [g for g in getattr(scene.particles, "groups", []) if isinstance(g, AggregateGroup)]
+    if not groups:
+        return None
+    return float(sum(np.pi / 6 * g.outer_diameter**3
+                     - np.sum(4 / 3 * np.pi * g.spheres().radius**3) for g in groups))
+
+
 class ShearRheologyReference:
     """Relative viscosity of a sheared suspension (seed ch. 6): the walls of the one wall-bounded
     axis slide apart at a velocity difference du, the shear rate is |du| / H, and
@@ -280,6 +293,8 @@ class ShearRheologyReference:
     strain gamma_dot T it covers. The reference is Krieger & Dougherty (1959) at the scene's solid
     fraction phi (sum of the particle volumes over the box), phi_max and [eta] as given (the
     seed's 0.63 and 2.5); ``error`` = |mu_r - mu_KD| / mu_KD. Without particles mu_r is 1.
+    With aggregate groups, also Krieger & Dougherty at phi_envelope, each aggregate counted as
+    one solid sphere of its outer diameter (the seed's value for rigid rotation at 10 1/s).
     ``energy`` is the window's energy budget (``ibmflow.diagnostics.energy``)."""
 
     wall_history = True  # the Simulation records the wall stresses every step
@@ -320,6 +335,12 @@ class ShearRheologyReference:
         kd = krieger_dougherty(phi, params.phi_max, params.intrinsic_viscosity)
         out = {"shear_rate": shear, "phi": phi, "mu_r_krieger_dougherty": kd,
                "mu_r_einstein": 1.0 + 2.5 * phi}
+        swell = _aggregate_envelopes(sim.scene)
+        if swell is not None:  # each aggregate as one solid sphere of its outer diameter
+            phi_e = phi + swell / float(np.prod(g.lengths))
+            out["phi_envelope"] = phi_e
+            out["mu_r_krieger_dougherty_envelope"] = krieger_dougherty(
+                phi_e, params.phi_max, params.intrinsic_viscosity)
         if shear == 0.0:  # the run ended in a stage whose walls are at rest (a rest stage)
             out["window"] = {"steps": 0}
             out["note"] = "the walls are at rest in the stage the run ended in: no shear rate"
