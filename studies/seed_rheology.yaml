@@ -4,8 +4,9 @@
 # dispersed suspensions met within about 2.5 % at every rate, and the cost of each run.
 # Each run rests (walls still, until the spheres are still) and then shears for a strain of
 # 0.5, the window its second half (examples/seed_rheology.yaml). The seed's aggregates are
-# studies/seed_rheology_aggregates.yaml. Hours per run on 2 cores at 10 cells per diameter
-# (docs/forcing.md, the seed's dispersed case): a cluster's work (--scheduler).
+# studies/seed_rheology_aggregates.yaml. On 2 cores, one run at a time: at 8 cells per
+# diameter (set: {domain.cells: [96, 96, 96]}) the ten runs took 1907 s, 55-520 s each; at 10
+# (the example's 120^3) about 20 minutes per run (docs/forcing.md, the seed's dispersed case).
 #   ibmflow study studies/seed_rheology.yaml --out runs/seed_rheology
 name: seed_rheology_dispersed
 scene: ../examples/seed_rheology.yaml
