@@ -3,6 +3,8 @@ warnings for what is valid but probably unintended."""
 
 from __future__ import annotations
 
+import math
+
 from ibmflow.config.scene import BaseScene
 
 __all__ = ["cross_check", "scene_warnings"]
@@ -62,11 +64,8 @@ def _stage_errors(scene: BaseScene, particles) -> list[tuple[str, str]]:
 def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
     """Checks that span sections (each returns field path and message)."""
     from ibmflow.config.resources import memory_errors
-    from ibmflow.fluid.timestepper import RK3_IMAG_BOUND, viscous_dt_limit
-    from ibmflow.forcing.base import large_dt_refusal
+    from ibmflow.fluid.timestepper import viscous_dt_limit
     from ibmflow.grid import Grid
-    from ibmflow.model import build_grid
-    from ibmflow.timestep import driving_velocity_scale
     from ibmflow.registry import REGISTRIES
 
     errors = memory_errors(scene)  # before anything is placed or allocated
@@ -189,21 +188,19 @@ def _outer_step(scene: BaseScene) -> tuple[float, str] | None:
         # (``TimeStepControl._auto``; the flow's and the particles' own speeds only lower it)
         grid = build_grid(scene)
         u = driving_velocity_scale(scene, grid)
-        if u <= 0:
-            return None  # no bound before the flow develops; the run checks each step
-        dt = t.cfl * RK3_IMAG_BOUND / sum(u / h for h in grid.spacing)
+        dt = t.cfl * RK3_IMAG_BOUND / sum(u / h for h in grid.spacing) if u > 0 else math.inf
         step = (f"dt: auto, at most time.cfl = {t.cfl:g} x the advective limit at the scene's "
                 f"velocity scale {u:.4g} m/s")
-        if t.dt_max is not None and t.dt_max < dt:
-            dt, step = float(t.dt_max), "time.dt_max"
     else:  # with particles dt: auto is held to cfl x the explicit viscous limit
         dom = scene.domain
         dt = t.cfl * viscous_dt_limit(Grid(dom.n, dom.lengths, dom.periodic), scene.fluid.nu)
         step = f"dt: auto, at most time.cfl = {t.cfl:g} x the explicit viscous limit"
-        if t.dt_max is not None and t.dt_max < dt:
-            dt, step = float(t.dt_max), "time.dt_max"
+    if t.dt == "auto" and t.dt_max is not None and t.dt_max < dt:
+        dt, step = float(t.dt_max), "time.dt_max"
     if t.end is not None and t.end < dt:
         dt, step = float(t.end), "time.end"
+    if not math.isfinite(dt):
+        return None  # no bound before the flow develops; the run checks each step
     return dt, step
 
 
