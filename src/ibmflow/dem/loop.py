@@ -173,6 +173,10 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
                 vel[i, a] = v
                 omg[i, a] = w
                 vv += v * v
+                # the kicks' contact impulse: trapezoidal, half of each force per kick
+                kick = 1.0 if close else 0.5
+                work[i, 2 + a] += kick * fc[i, a]
+                work[i, 5 + a] += kick * tc[i, a]
                 # contact work, trapezoidal over each drift: (C_n + C_n+1) / 2 . dx_n
                 if close:
                     wk += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
@@ -241,6 +245,8 @@ def _kick(num, loads):
         q = i * qs
         for a in range(3):
             work[i, 0] += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
+            work[i, 2 + a] += 0.5 * fc[i, a]
+            work[i, 5 + a] += 0.5 * tc[i, a]
             dxp[i, a] = dxp[i, 3 + a] = 0.0
             v = relax[q, 0] * vel[i, a] + relax[q, 1] * (fc[i, a] * invm[i] + aext[e, a])
             vel[i, a] = constrained(v, con, a, flow_axis)

@@ -98,7 +98,10 @@ class DemSolver:
         self._tci = np.zeros((n, 3))
         self._vp = np.zeros((n, 3))
         self._wp = np.zeros((n, 3))
-        self._work = np.zeros((n, 2))  # contact work of the current advance (records.Numbered)
+        self._work = np.zeros((n, 8))  # contact work and impulse of the current advance
+        self._fc_mean = np.zeros((n, 3))  # their means over the last advance's sub-steps
+        self._tc_mean = np.zeros((n, 3))
+        self._has_mean = False
         self._dxp = np.zeros((n, 6))
         self.step_work = {"contacts": 0.0, "walls": 0.0}  # the last advance's, J
         self._gather_constants()
@@ -250,6 +253,9 @@ class DemSolver:
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
         self._advanced = True
+        self._fc_mean[self.perm] = self._work[:, 2:5] / nsub
+        self._tc_mean[self.perm] = self._work[:, 5:8] / nsub
+        self._has_mean = True
         self.step_work = {"contacts": float(np.sum(self._work[:, 0])),
                           "walls": float(np.sum(self._work[:, 1]))}
         s.force[:] = self._fc + held_f
@@ -306,8 +312,13 @@ class DemSolver:
 
     # ---- diagnostics and checkpoints --------------------------------------------------------
     def contact_force(self) -> tuple[np.ndarray, np.ndarray]:
-        """Interaction force and torque on each particle from the last evaluation."""
-        return self._fc.copy(), self._tc.copy()
+        """Interaction force and torque on each particle, means over the last advance's
+        sub-steps (the impulse over its time; before the first, the first evaluation). The
+        last sub-step's alone carries the contacts' vibration: in an aggregate, held over a
+        fluid step of 10^4 contact times it flung the spheres at metres per second."""
+        if not self._has_mean:
+            return self._fc.copy(), self._tc.copy()
+        return self._fc_mean.copy(), self._tc_mean.copy()
 
     def energy(self) -> dict[str, float]:
         """Kinetic (translation, rotation) and gravitational potential energy, J."""
@@ -333,6 +344,8 @@ class DemSolver:
                   "wall_hist": self.wall_hist.copy(), "ref_pos": self.ref_pos.copy(),
                   "drift_bound": self._track.copy(), "rebuilds": self._counters.copy(),
                   "contact_force": self._fc.copy(), "contact_torque": self._tc.copy(),
+                  "contact_force_mean": self._fc_mean.copy(),
+                  "contact_torque_mean": self._tc_mean.copy(),
                   "time": np.array(self.time)})
         return d
 
@@ -361,6 +374,10 @@ class DemSolver:
         self.ref_pos[...] = d["ref_pos"]
         self._fc[...] = d["contact_force"]
         self._tc[...] = d["contact_torque"]
+        self._has_mean = "contact_force_mean" in d
+        if self._has_mean:
+            self._fc_mean[...] = d["contact_force_mean"]
+            self._tc_mean[...] = d["contact_torque_mean"]
         self._fci[...] = self._fc[self.perm]
         self._tci[...] = self._tc[self.perm]
         self.time = float(d["time"])
