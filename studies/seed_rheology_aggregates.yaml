@@ -1,9 +1,14 @@
 # The seed's case 2 (chapter 6), aggregates: a dense and a hollow aggregate of outer diameter
 # 8.66 um (hollow inside 4.58 um) cut from a dry packing of the glass spheres, resting in the
 # fluid with adhesion until still, then sheared at 10, 100, 500, 1000 and 2500 1/s for a strain
-# of 0.5. The seed: both rotate rigidly at 10 1/s with the viscosity of Krieger–Dougherty for
-# one solid sphere of 8.66 um; at 2500 1/s they break up and mu_r falls by 20 % (dense) and
-# 26 % (hollow). It needs the packing first (docs/interactions.md, "Aggregates"):
+# of 0.5 or 2.4 ms, whichever is longer (the seed's dense aggregate broke 0.9 ms after the start
+# of shear at 2500 1/s and its viscosity is a mean over 1.0 ms after that: a strain of 6 there),
+# the window the last 40 %. The seed: both rotate rigidly at 10 1/s with the viscosity of
+# Krieger–Dougherty for one solid sphere of 8.66 um; at 2500 1/s they break up and mu_r falls by
+# 20 % (dense) and 26 % (hollow). At 5 cells per diameter (set domain.cells: [60, 60, 60]) the
+# runs at 2500 1/s take 8-9 minutes on 2 cores, those at 10 1/s 12-15 minutes per strain of 0.25
+# (docs/forcing.md). It needs the
+# packing first (docs/interactions.md, "Aggregates"):
 #   ibmflow run examples/dry_packing.yaml --set particles.groups.0.count=1400 \
 #     --set 'domain.lengths=[10 um, 10 um, 45 um]' \
 #     --set 'particles.groups.0.region.upper=[10 um, 10 um, 45 um]' \
@@ -14,19 +19,23 @@ scene: ../examples/seed_rheology.yaml
 set:
   particles.groups.0: {kind: aggregate, packing: examples/dry_packing.yaml,
                        outer_diameter: "8.66 um", density: "2.5 g/cm^3", rotation: random, seed: 1}
+  averaging.fraction: 0.4
 constants:
   half_height: "6 um"
   strain: 0.5
+  shear_time: "2.4 ms"
 vary:
   particles.groups.0.inner_diameter: [null, "4.58 um"]   # null: dense
   shear_rate: [10, 100, 500, 1000, 2500]
 derive:
   domain.boundaries.z.low.velocity.0: "-shear_rate * half_height"
   domain.boundaries.z.high.velocity.0: "shear_rate * half_height"
-  stages.1.duration: "strain / shear_rate"
+  stages.1.duration: "max(strain / shear_rate, shear_time)"
 metrics:
   mu_r: diagnostics.reference.mu_r
   mu_r_std: diagnostics.reference.mu_r_std
+  mu_r_drift: diagnostics.reference.mu_r_drift
+  coordination: diagnostics.particles.coordination_number
   phi: diagnostics.reference.phi
   mu_r_kd_envelope: diagnostics.reference.mu_r_krieger_dougherty_envelope
   cost: run_time_s

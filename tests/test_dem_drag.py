@@ -152,7 +152,7 @@ def test_adhesive_pair_pulled_apart_by_the_flow(pull, parts):
 @pytest.mark.parametrize("parallel_from", [10**9, 1])
 def test_the_contact_force_handed_to_the_fluid_is_the_mean_over_the_sub_steps(parallel_from):
     """A pair pressed together bounces apart within one outer step of 50 contact times, no load:
-    the contact force ``contact_force`` gives the fluid step (its lagged estimate of the next
+    the contact force ``mean_contact_force`` gives the fluid step (its lagged estimate of the next
     step's contacts) is the impulse over the step, m (v_end - v_start) / dt per sphere (velocity
     Verlet's kicks sum to it; round-off, 1e-12 of the change), not the last sub-step's force,
     which is zero once the spheres have parted. Serial and threaded loops alike."""
@@ -165,10 +165,10 @@ def test_the_contact_force_handed_to_the_fluid_is_the_mean_over_the_sub_steps(pa
     dt = 50 * math.pi * math.sqrt(M / 2 / CONTACT.normal_stiffness)
     dem.advance(dt, np.zeros((2, 3)), np.zeros((2, 3)))
     assert dem.substeps > 100
-    fc, tc = dem.contact_force()
+    fc, tc = dem.mean_contact_force()
     impulse = M * (s.velocity - v0) / dt
     assert np.linalg.norm(impulse[0]) > 0.0
     np.testing.assert_allclose(fc, impulse, rtol=0, atol=1e-12 * np.abs(impulse).max())
     spin = I * (s.angular_velocity - w0) / dt  # friction while they touched
     np.testing.assert_allclose(tc, spin, rtol=0, atol=1e-12 * np.abs(spin).max() + 1e-40)
-    assert np.all(dem._fc == 0.0)  # parted: the last sub-step's force is zero
+    assert np.all(dem.contact_force()[0] == 0.0)  # parted: the last sub-step's is zero

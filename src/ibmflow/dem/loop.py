@@ -30,14 +30,13 @@ from ibmflow.particles.neighbours import neighbour_rows, sorted_neighbours
 
 HAS_MODELS = False
 pair_force = None
-# renumber at every so many rebuilds: a rebuild comes when the fastest sphere has moved half
-# the skin, so the cell order of the others changes little in between
+# renumber at every so many rebuilds (the cell order changes little in between)
 RENUMBER_EVERY = 8
 
 # The sweeps and the wall forces they call allocate nothing: compiled without numba's reference
-# counting, which otherwise costs an atomic increment and decrement of each model's parameter
-# array and of the history per pair, wall and model (numba's private option; ignored where it
-# does not exist; tests/test_architecture.py checks that it took effect).
+# counting (an atomic increment and decrement of each model's parameters and history per pair,
+# wall and model; numba's private option, ignored where it does not exist; checked by
+# tests/test_architecture.py).
 try:
     from numba.core.cpu import CPUTargetOptions
 
@@ -123,18 +122,16 @@ def evaluate(num, box, P, pairs, rows, hist, wall_hist, cut, dt):
 def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, rows, cols, colpairs,
                    terms, active):
     """Closing kick (if ``close``), opening kick, drift, predicted velocity, wall forces; with
-    ``gather``, each sphere first adds the last sub-step's pair terms (``gather_sphere``: its
-    kick needs only its own force). Compiled twice: ``_sweep`` (serial) and
-    ``_sweep_threads`` (spheres in parallel, each touching its own rows only).
+    ``gather``, each sphere first adds the last sub-step's pair terms (``gather_sphere``). Compiled
+    twice: ``_sweep`` (serial), ``_sweep_threads`` (spheres in parallel, each on its own rows).
 
     aext, bext: external linear and angular accelerations, one row per sphere or one for all.
     relax: the half-step kick of dv/dt = a - gamma v as v <- E v + G a (E = exp(-gamma dt/2),
-    G = (1 - E)/gamma; E = 1, G = dt/2 without drag), columns E, G for translation and for
-    rotation, one row per sphere or one for all. v2[i] is sphere i's squared drift speed. The
-    arrays are unpacked before the loop: taken from the records inside a parallel loop, numba
-    lost their writes."""
-    pos, vel, omg, radius, invm, invi, constraint = num.x, num.v, num.w, num.radius, num.invm, \
-        num.invi, num.constraint
+    G = (1 - E)/gamma; E = 1, G = dt/2 without drag), columns E, G for translation and rotation,
+    one row per sphere or one for all. v2[i]: sphere i's squared drift speed. The arrays are
+    unpacked first: taken from the records in a parallel loop, numba lost their writes."""
+    pos, vel, omg, radius, invm, invi = num.x, num.v, num.w, num.radius, num.invm, num.invi
+    constraint = num.constraint
     fc, tc, vp, wp, work, dxp = num.fc, num.tc, num.vp, num.wp, num.work, num.dxp
     lengths, periodic, walls, wall_vel = box
     flow_axis, aext, bext, relax = loads
@@ -173,10 +170,8 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
                 vel[i, a] = v
                 omg[i, a] = w
                 vv += v * v
-                # the kicks' contact impulse: trapezoidal, half of each force per kick
-                kick = 1.0 if close else 0.5
-                work[i, 2 + a] += kick * fc[i, a]
-                work[i, 5 + a] += kick * tc[i, a]
+                work[i, 2 + a] += (1.0 if close else 0.5) * fc[i, a]  # the kicks' impulse
+                work[i, 5 + a] += (1.0 if close else 0.5) * tc[i, a]
                 # contact work, trapezoidal over each drift: (C_n + C_n+1) / 2 . dx_n
                 if close:
                     wk += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
@@ -230,7 +225,7 @@ _sweep_threads = njit(cache=True, parallel=True, **NO_REFCOUNT)(_sweep_spheres)
 
 @njit(cache=True)
 def _kick(num, loads):
-    """The closing half kick (``relax`` as in ``_sweep``); the last drift's contact work."""
+    """The closing half kick (``relax`` as in ``_sweep``); the last drift's work, the impulse."""
     vel, omg, fc, tc, invm, invi, constraint = num.v, num.w, num.fc, num.tc, num.invm, num.invi, \
         num.constraint
     work, dxp = num.work, num.dxp
@@ -310,11 +305,10 @@ def rebuild(renumber, num, loads, box, wall_hist, ref_pos, pairs, hist, reach):
 
 @njit(cache=True)
 def _check_list(dt, v2, num, loads, box, tracking, pairs, rows, hist, skin, cut):
-    """The Verlet list's bookkeeping after a sweep: counters[0] counts the rebuilds, counters[1]
-    those since the last renumbering; track[0] bounds the largest displacement since the last
-    rebuild (sum of dt max|v| over the steps); only when it passes skin/2 is the displacement
-    measured against ref_pos, and the list rebuilt if that passes too (the same steps as
-    measuring every step). Returns the pairs, rows and history, and whether they are new."""
+    """The Verlet list's bookkeeping after a sweep: counters[0] counts the rebuilds, [1] those
+    since the last renumbering; track[0] bounds the displacement since the last rebuild (sum of
+    dt max|v|); past skin/2 the displacement is measured against ref_pos, and past it too the list
+    is rebuilt. Returns the pairs, rows and history, and whether they are new."""
     wall_hist, ref_pos, counters, track = tracking
     v2max = 0.0
     for i in range(v2.shape[0]):

@@ -312,10 +312,13 @@ class DemSolver:
 
     # ---- diagnostics and checkpoints --------------------------------------------------------
     def contact_force(self) -> tuple[np.ndarray, np.ndarray]:
+        """Interaction force and torque on each particle from the last evaluation."""
+        return self._fc.copy(), self._tc.copy()
+
+    def mean_contact_force(self) -> tuple[np.ndarray, np.ndarray]:
         """Interaction force and torque on each particle, means over the last advance's
-        sub-steps (the impulse over its time; before the first, the first evaluation). The
-        last sub-step's alone carries the contacts' vibration: in an aggregate, held over a
-        fluid step of 10^4 contact times it flung the spheres at metres per second."""
+        sub-steps (the impulse over its time; before the first, the first evaluation): what
+        the fluid step lags. The last sub-step's alone carries the contacts' vibration."""
         if not self._has_mean:
             return self._fc.copy(), self._tc.copy()
         return self._fc_mean.copy(), self._tc_mean.copy()
