@@ -160,6 +160,7 @@ def test_the_contact_force_handed_to_the_fluid_is_the_mean_over_the_sub_steps(pa
     s = _state(pos, [[0, 1e-4, 0], [0, 0, 0]])
     dem = DemSolver(s, [CONTACT], BOX, [True] * 3)
     dem.parallel_from = parallel_from
+    dem.keep_mean = True  # as a fluid coupling sets it (model.assemble)
     v0 = s.velocity.copy()
     w0 = s.angular_velocity.copy()
     dt = 50 * math.pi * math.sqrt(M / 2 / CONTACT.normal_stiffness)

@@ -92,5 +92,6 @@ def _particles(m: Model, scene: BaseScene) -> None:
                                       scene.forcing.virtual_mass)
         if m.dem is not None:  # the DEM's sub-steps take the implicit drag
             m.coupling.drag_in_dem = True
+            m.dem.keep_mean = True
             m.coupling.contact_force = m.dem.mean_contact_force
         m.history = ParticleHistory(len(m.particles), group_slices(scene.particles))

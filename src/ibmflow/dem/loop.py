@@ -94,12 +94,8 @@ def _wall_forces(i, pos, vp, wp, radius, invm, P, lengths, walls, wall_vel, wall
         tx += sx
         ty += sy
         tz += sz
-    fc[i, 0] = fx
-    fc[i, 1] = fy
-    fc[i, 2] = fz
-    tc[i, 0] = tx
-    tc[i, 1] = ty
-    tc[i, 2] = tz
+    fc[i, 0], fc[i, 1], fc[i, 2] = fx, fy, fz
+    tc[i, 0], tc[i, 1], tc[i, 2] = tx, ty, tz
 
 
 @njit(cache=True)
@@ -138,6 +134,7 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
     nw = walls.shape[0]
     es = 0 if aext.shape[0] == 1 else 1  # one row for all, or one per sphere
     qs = 0 if relax.shape[0] == 1 else 1
+    imp = work.shape[1] > 2  # columns 2:8 only where a fluid step lags the contact force
     for i in prange(pos.shape[0]):
         if gather:
             gather_sphere(i, radius, fc, tc, rows, cols, colpairs, terms, active)
@@ -170,8 +167,9 @@ def _sweep_spheres(close, dt, num, box, loads, P, wall_hist, cut, v2, gather, ro
                 vel[i, a] = v
                 omg[i, a] = w
                 vv += v * v
-                work[i, 2 + a] += (1.0 if close else 0.5) * fc[i, a]  # the kicks' impulse
-                work[i, 5 + a] += (1.0 if close else 0.5) * tc[i, a]
+                if imp:  # the kicks' impulse (the fluid step's lagged contact force)
+                    work[i, 2 + a] += (1.0 if close else 0.5) * fc[i, a]
+                    work[i, 5 + a] += (1.0 if close else 0.5) * tc[i, a]
                 # contact work, trapezoidal over each drift: (C_n + C_n+1) / 2 . dx_n
                 if close:
                     wk += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
@@ -232,6 +230,7 @@ def _kick(num, loads):
     flow_axis, aext, bext, relax = loads
     es = 0 if aext.shape[0] == 1 else 1
     qs = 0 if relax.shape[0] == 1 else 1
+    imp = work.shape[1] > 2
     for i in range(vel.shape[0]):
         con = constraint[i]
         if con == FIXED:
@@ -240,8 +239,9 @@ def _kick(num, loads):
         q = i * qs
         for a in range(3):
             work[i, 0] += 0.5 * (fc[i, a] * dxp[i, a] + tc[i, a] * dxp[i, 3 + a])
-            work[i, 2 + a] += 0.5 * fc[i, a]
-            work[i, 5 + a] += 0.5 * tc[i, a]
+            if imp:
+                work[i, 2 + a] += 0.5 * fc[i, a]
+                work[i, 5 + a] += 0.5 * tc[i, a]
             dxp[i, a] = dxp[i, 3 + a] = 0.0
             v = relax[q, 0] * vel[i, a] + relax[q, 1] * (fc[i, a] * invm[i] + aext[e, a])
             vel[i, a] = constrained(v, con, a, flow_axis)

@@ -14,7 +14,7 @@ Spheres = namedtuple("Spheres", "position velocity angular_velocity force torque
 # in cell order (renumbered at rebuilds; particle perm[k] is number k): the working copies,
 # the per-sphere constants and the forces, velocities predicted to the end of the sub-step,
 # and the work of the contact forces in the current advance: work[:, 0] on the sphere,
-# work[:, 1] by the moving walls through its wall contacts, work[:, 2:5] and work[:, 5:8] the
+# work[:, 1] by the moving walls through its wall contacts; with 8 columns, work[:, 2:8] the
 # sums of the contact force and torque the kicks applied (half of each force per kick, so over
 # the sub-steps, trapezoidal); dxp the last drift (dx, dt w)
 Numbered = namedtuple("Numbered", "perm x v w radius invm invi constraint fc tc vp wp work dxp")

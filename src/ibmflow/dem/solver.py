@@ -98,7 +98,9 @@ class DemSolver:
         self._tci = np.zeros((n, 3))
         self._vp = np.zeros((n, 3))
         self._wp = np.zeros((n, 3))
-        self._work = np.zeros((n, 8))  # contact work and impulse of the current advance
+        # contact work of the current advance, and the kicks' impulse where keep_mean is set
+        self._work = np.zeros((n, 2))
+        self.keep_mean = False  # set by a fluid coupling that lags the mean contact force
         self._fc_mean = np.zeros((n, 3))  # their means over the last advance's sub-steps
         self._tc_mean = np.zeros((n, 3))
         self._has_mean = False
@@ -238,6 +240,8 @@ class DemSolver:
             aext = aext[self.perm]
         if len(bext) > 1:
             bext = bext[self.perm]
+        if self._work.shape[1] != (8 if self.keep_mean else 2):
+            self._work = np.zeros((len(s), 8 if self.keep_mean else 2))
         self._work[...] = 0.0
         t0 = _time.perf_counter()
         with self._plugins("the DEM loop (numba compile, with its pair function inlined)"):
@@ -253,9 +257,10 @@ class DemSolver:
             self.advance_seconds += _time.perf_counter() - t0
             self.substeps_total += nsub
         self._advanced = True
-        self._fc_mean[self.perm] = self._work[:, 2:5] / nsub
-        self._tc_mean[self.perm] = self._work[:, 5:8] / nsub
-        self._has_mean = True
+        if self.keep_mean:
+            self._fc_mean[self.perm] = self._work[:, 2:5] / nsub
+            self._tc_mean[self.perm] = self._work[:, 5:8] / nsub
+            self._has_mean = True
         self.step_work = {"contacts": float(np.sum(self._work[:, 0])),
                           "walls": float(np.sum(self._work[:, 1]))}
         s.force[:] = self._fc + held_f
@@ -317,8 +322,9 @@ class DemSolver:
 
     def mean_contact_force(self) -> tuple[np.ndarray, np.ndarray]:
         """Interaction force and torque on each particle, means over the last advance's
-        sub-steps (the impulse over its time; before the first, the first evaluation): what
-        the fluid step lags. The last sub-step's alone carries the contacts' vibration."""
+        sub-steps (the impulse over its time; before the first, or without ``keep_mean``, the
+        last evaluation): what the fluid step lags. The last sub-step's alone carries the
+        contacts' vibration."""
         if not self._has_mean:
             return self._fc.copy(), self._tc.copy()
         return self._fc_mean.copy(), self._tc_mean.copy()
