@@ -94,4 +94,5 @@ def _particles(m: Model, scene: BaseScene) -> None:
             m.coupling.drag_in_dem = True
             m.dem.keep_mean = True
             m.coupling.contact_force = m.dem.mean_contact_force
+            m.coupling.near_pairs = lambda: m.dem.pairs  # the Verlet list's
         m.history = ParticleHistory(len(m.particles), group_slices(scene.particles))

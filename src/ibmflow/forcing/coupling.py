@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ibmflow.box import minimum_image
+from ibmflow.forcing import bodies
 from ibmflow.forcing import geometry as geo
 from ibmflow.forcing import solid
 from ibmflow.particles.motion import mobility, newton_euler
@@ -76,6 +77,12 @@ class ParticleCoupling:
         # its impulse and their mobilities (``_stage_motion``)
         self.implicit_motion = large and hasattr(scheme, "stage_motion")
         self.contact_force = None  # callable: the DEM's last contact force and torque
+        # touching free particles move as one rigid body in the marker solve below this gap
+        # (a fraction of the smaller radius; ``ibmflow.forcing.bodies``): the scheme's
+        # ``contact_bodies``, with ``near_pairs`` (callable: candidate pairs) set by the owner
+        self.body_gap = getattr(scheme.params, "contact_bodies", None)
+        self.near_pairs = None
+        self.bodies = None
         self._dt_prev = 0.0
         self._v_start = self._w_start = None  # the velocities the step started from
 
@@ -146,22 +153,53 @@ class ParticleCoupling:
         if self._dt_prev > 0.0:
             lin = self.inside_change[0] / self._dt_prev
             ang = self.inside_change[1] / self._dt_prev
-        self._ext = (weight + mv[:, None] * self._accel + lin + fc,
-                     iv[:, None] * self._alpha + ang + tc)
-        self._meff = (st.mass + mv, st.inertia + iv)
-        self._moves = mobility(st)
+        m, inertia = st.mass + mv, st.inertia + iv
+        moves, free = mobility(st)
+        pairs = np.zeros((0, 2), np.int64)
+        if self.body_gap is not None and self.near_pairs is not None:
+            pairs = self.near_pairs()
+        joinable = (moves.min(axis=1) > 0.0) & (free > 0.0)
+        b = bodies.find_bodies(st.position, st.radius, joinable, pairs, self.body_gap or 0.0,
+                               self.grid.lengths, self.grid.periodic, m, inertia)
+        self.bodies = b
+        one = np.bincount(b.label, minlength=b.count) == 1
+        # a body of one keeps its particle's held directions; a larger one is free
+        mb = np.ones((b.count, 3))
+        fb = np.ones(b.count)
+        mb[b.label[one[b.label]]] = moves[one[b.label]]
+        fb[b.label[one[b.label]]] = free[one[b.label]]
+        iinv = np.linalg.inv(b.inertia)
+        C = np.zeros((b.count, 6, 6))
+        K = np.zeros((b.count, 6, 6))
+        idx = np.arange(3)
+        C[:, idx, idx] = mb * (self.rho_f / b.mass)[:, None]
+        K[:, idx, idx] = mb * (b.mass / self.rho_f)[:, None]
+        C[:, 3:, 3:] = fb[:, None, None] * self.rho_f * iinv
+        K[:, 3:, 3:] = fb[:, None, None] * b.inertia / self.rho_f
+        self._mobile = (mb, fb, iinv, C, K, np.concatenate([mb, fb[:, None] * np.ones(3)],
+                                                            axis=1) > 0.0)
+        self._ext = bodies.body_sums(b, weight + mv[:, None] * self._accel + lin + fc,
+                                     iv[:, None] * self._alpha + ang + tc)
+        self._body_start = bodies.body_velocities(b, m, inertia, self._v_start, self._w_start)
 
-    def _stage_motion(self):
-        """Velocities before this stage's impulse (the stages so far, the known forces over the
-        step's time so far) and mobilities rho_f / (m + m_V), rho_f / (I + I_V), zero for
-        velocities that are held."""
-        moves, free = self._moves
-        m, inertia = self._meff
+    def _stage_motion(self) -> bodies.StageMotion:
+        """Each body's velocity and spin before this stage's impulse (the stages so far, the
+        known forces over the step's time so far) and its mobilities rho_f / (m + m_V),
+        rho_f (I + I_V)^-1, zero for velocities that are held."""
+        b = self.bodies
+        mb, fb, iinv, C, K, free6 = self._mobile
         ef, et = self._ext
+        sf, st_ = bodies.body_sums(b, self._stage_force, self._stage_torque)
         t = self._stage_time
-        v = self._v_start + moves * (ef * t - self._stage_force) / m[:, None]
-        w = self._w_start + free[:, None] * (et * t - self._stage_torque) / inertia[:, None]
-        return v, w, moves * (self.rho_f / m)[:, None], free * self.rho_f / inertia
+        V0, W0 = self._body_start
+        V = V0 + mb * (ef * t - sf) / b.mass[:, None]
+        W = W0 + fb[:, None] * np.einsum("bij,bj->bi", iinv, et * t - st_)
+        return bodies.StageMotion(V, W, V0, W0, C, K, free6, b.label, b.offset)
+
+    def _end_motion(self):
+        """The particles' velocities and spins in their bodies' motion at the step's end."""
+        sm = self._stage_motion()
+        return bodies.member_velocities(self.bodies, sm.V, sm.W)
 
     def force(self, fields, stage: int, adt: float) -> None:
         """The scheme's forcing of RK stage ``stage`` on ``fields`` (ghosts filled after it); its
@@ -213,7 +251,7 @@ class ParticleCoupling:
             # (virtual mass, inside-fluid rate) are weighed there by 1 / (m + m_V); re-derived
             # here from the impulses and scaled by the DEM's gamma dt below they would feed
             # c (m_f / m) times the last velocity change back, unstable at dt >> tau_p
-            v_end, w_end = self._stage_motion()[:2]
+            v_end, w_end = self._end_motion()
             acc = (v_end - self._v_start) / dt
             alp = (w_end - self._w_start) / dt
         else:
@@ -231,6 +269,16 @@ class ParticleCoupling:
                 a *= np.where(x > 0, x / -np.expm1(-np.where(x > 0, x, 1.0)), 1.0)[:, None]
         self.motion_force = st.mass[:, None] * acc - weight - fc
         self.motion_torque = st.inertia[:, None] * alp - tc
+        if self.implicit_motion and self.drag_in_dem and self.bodies is not None:
+            # a body's member: the hydrodynamic force its own markers took, with the DEM's
+            # drag about v_n moved to the body's motion v_end (F - c (v - v_end)); its contacts
+            # then carry the body's internal stress, which the solve's loads never held
+            mem = np.bincount(self.bodies.label, minlength=self.bodies.count)[
+                self.bodies.label] > 1
+            self.motion_force[mem] = (self.hydro_force + self.drag_coefficient[:, None]
+                                      * (v_end - self._v_start))[mem]
+            self.motion_torque[mem] = (self.hydro_torque + self.rotation_coefficient[:, None]
+                                       * (w_end - self._w_start))[mem]
         self._dt_prev = dt
 
     def dem_load(self) -> tuple:

@@ -75,6 +75,13 @@ class DirectForcing(ForcingScheme):
                             "coupled through the implicit viscous solve per stage at most")
         iterations: Annotated[int, Field(ge=1, le=20)] = Field(
             2, description="passes: multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
+        contact_bodies: Annotated[float, Field(ge=0.0, le=0.1)] | None = Field(
+            None, description="cg with an implicit time.viscous and a DEM: free particles "
+                              "whose surfaces are closer than this fraction of the smaller "
+                              "radius move as one rigid body in the marker solve, their "
+                              "contacts carrying its internal stress (docs/forcing.md, "
+                              "'Touching particles as one body'); unset: each particle alone, "
+                              "its last contact force a known load")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
             1.0, description="marker spacing on the surface in grid spacings")
 

@@ -64,21 +64,25 @@ def apply_implicit(df, fields, state, adt, groups):
     rvec = df.mk_r[:, None] * df.mk_dir
     ok = np.stack([np.all(np.any((df.IDX[:, c] >= 0) & (df.W[:, c] != 0.0), axis=2),
                           axis=1) for c in range(3)], axis=1)
-    motion = df.stage_motion
+    motion = df.stage_motion  # per rigid body (``ibmflow.forcing.bodies``)
     if motion is None:
-        vb, wb = state.velocity, state.angular_velocity
+        body, rb, nb = owner, rvec, n
+        target = state.velocity[owner] + np.cross(state.angular_velocity[owner], rvec)
     else:
-        vb, wb, minv, iinv = motion
-    target = vb[owner] + np.cross(wb[owner], rvec)
+        body = motion.label[owner]
+        rb = motion.offset[owner] + rvec  # from the body's mass centre
+        nb = len(motion.V)
+        target = motion.V[body] + np.cross(motion.W[body], rb)
 
-    def rmat(x):  # R x per particle, (n, 6): the impulses and their moments
+    def rmat(x):  # R x per body, (nb, 6): the impulses and their moments about its centre
         J = x * dvol
-        return np.concatenate([np.add.reduceat(J, starts, axis=0),
-                               np.add.reduceat(np.cross(rvec, J), starts, axis=0)], axis=1)
+        M = np.cross(rb, J)
+        return np.stack([np.bincount(body, J[:, a], nb) for a in range(3)]
+                        + [np.bincount(body, M[:, a], nb) for a in range(3)], axis=1)
 
     def rigid(x):  # R^T M^-1 R x
-        y = rmat(x)
-        return (y[:, :3] * minv)[owner] + np.cross((y[:, 3:] * iinv[:, None])[owner], rvec)
+        y = np.einsum("bij,bj->bi", motion.C, rmat(x))
+        return y[body, :3] + np.cross(y[body, 3:], rb)
 
     def dot(a, b):
         return float(np.sum(dvol * a * b))
@@ -86,7 +90,7 @@ def apply_implicit(df, fields, state, adt, groups):
     coef = np.array([cn / sp**2 for sp in g.spacing])
     threads = numba.get_num_threads()
 
-    def precond(rv):
+    def precond_particles(rv):
         # per particle, the least-squares commutator M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1
         # (H = 1 - cn L in the particle's box; M_p = (dV/h^3) S_p S_p^T its own marker
         # system, the operator at cn = 0 without the rigid term, solved inexactly in the
@@ -102,36 +106,35 @@ def apply_implicit(df, fields, state, adt, groups):
             out[:, c] = col
         return out
 
+    precond = precond_particles
     rigid_start = None
-    if motion is not None and (np.any(minv) or np.any(iinv)):
-        # the rigid term in the preconditioner too, per particle by Woodbury:
+    if motion is not None and np.any(motion.C):
+        # the rigid term in the preconditioner too, per body by Woodbury:
         # (M + R^T C R)^-1 = M^-1 - Z C (1 + G C)^-1 R M^-1, Z = M^-1 R^T, G = R Z (6 x 6),
-        # C the mobilities; Z from the six rigid motions of every particle at once
+        # C the mobilities; Z from the six rigid motions of every body at once
         base = precond
-        mob = np.concatenate([minv, np.repeat(iinv[:, None], 3, axis=1)], axis=1)  # (n, 6)
-
+        C = motion.C
         Z = []
         for e in np.eye(3):
             Z.append(base(np.broadcast_to(e, (nm, 3)).copy()))
         for e in np.eye(3):
-            Z.append(base(np.cross(e, rvec)))
-        G = np.stack([rmat(z) for z in Z], axis=2)  # G[p, :, k] = R Z_k
-        inv = np.linalg.inv(np.eye(6)[None] + G * mob[:, None, :])
+            Z.append(base(np.cross(e, rb)))
+        G = np.stack([rmat(z) for z in Z], axis=2)  # G[b, :, k] = R Z_k
+        inv = np.linalg.inv(np.eye(6)[None] + G @ C)
 
         def precond(rv):
             z0 = base(rv)
-            y = np.einsum("pij,pj->pi", inv, rmat(z0)) * mob
-            return z0 - sum(Zk * y[owner, k][:, None] for k, Zk in enumerate(Z))
+            y = np.einsum("bij,bj->bi", C @ inv, rmat(z0))
+            return z0 - sum(Zk * y[body, k][:, None] for k, Zk in enumerate(Z))
 
         def rigid_start(x):
-            # x plus the preconditioner's rigid patterns Z c that carry, per particle, the
-            # impulse its loads give it over the stage (R x = M (V - v_start) in its free
+            # x plus the preconditioner's rigid patterns Z c that carry, per body, the
+            # impulse its loads give it over the stage (R x = M (V - V0) in its free
             # directions): the free flight then cancels in the residual instead of dominating it
-            want = np.concatenate([vb - state.velocity, wb - state.angular_velocity], axis=1)
-            free = mob > 0.0
-            gap = np.where(free, want / np.where(free, mob, 1.0) - rmat(x), 0.0)
+            want = np.concatenate([motion.V - motion.V0, motion.W - motion.W0], axis=1)
+            gap = np.where(motion.free6, np.einsum("bij,bj->bi", motion.K, want) - rmat(x), 0.0)
             c = np.linalg.solve(G, gap[:, :, None])[:, :, 0]
-            return x + np.where(ok, sum(Zk * c[owner, k][:, None] for k, Zk in enumerate(Z)),
+            return x + np.where(ok, sum(Zk * c[body, k][:, None] for k, Zk in enumerate(Z)),
                                 0.0)
 
     col = np.empty(nm)
