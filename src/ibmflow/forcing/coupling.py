@@ -162,12 +162,12 @@ class ParticleCoupling:
         b = bodies.find_bodies(st.position, st.radius, joinable, pairs, self.body_gap or 0.0,
                                self.grid.lengths, self.grid.periodic, m, inertia)
         self.bodies = b
-        one = np.bincount(b.label, minlength=b.count) == 1
         # a body of one keeps its particle's held directions; a larger one is free
+        alone = (np.bincount(b.label, minlength=b.count) == 1)[b.label]
         mb = np.ones((b.count, 3))
         fb = np.ones(b.count)
-        mb[b.label[one[b.label]]] = moves[one[b.label]]
-        fb[b.label[one[b.label]]] = free[one[b.label]]
+        mb[b.label[alone]] = moves[alone]
+        fb[b.label[alone]] = free[alone]
         iinv = np.linalg.inv(b.inertia)
         C = np.zeros((b.count, 6, 6))
         K = np.zeros((b.count, 6, 6))
