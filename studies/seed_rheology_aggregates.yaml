@@ -6,8 +6,8 @@
 # the window the last 40 %. The seed: both rotate rigidly at 10 1/s with the viscosity of
 # Krieger–Dougherty for one solid sphere of 8.66 um; at 2500 1/s they break up and mu_r falls by
 # 20 % (dense) and 26 % (hollow). At 5 cells per diameter (set domain.cells: [60, 60, 60]) the
-# runs at 2500 1/s take 8-9 minutes on 2 cores, those at 10 1/s 12-15 minutes per strain of 0.25
-# (docs/forcing.md). It needs the
+# runs at 2500 1/s take about 18 minutes on 2 cores, those at 10 1/s 12-15 minutes per strain of
+# 0.25 (docs/forcing.md). It needs the
 # packing first (docs/interactions.md, "Aggregates"):
 #   ibmflow run examples/dry_packing.yaml --set particles.groups.0.count=1400 \
 #     --set 'domain.lengths=[10 um, 10 um, 45 um]' \
@@ -20,6 +20,9 @@ set:
   particles.groups.0: {kind: aggregate, packing: examples/dry_packing.yaml,
                        outer_diameter: "8.66 um", density: "2.5 g/cm^3", rotation: random, seed: 1}
   averaging.fraction: 0.4
+  # touching spheres as one rigid body of the marker solve (docs/forcing.md, "Touching
+  # particles as one body"): without it the contacts' self-stress is carried by the fluid
+  forcing.contact_bodies: 0.01
 constants:
   half_height: "6 um"
   strain: 0.5
