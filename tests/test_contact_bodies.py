@@ -113,3 +113,20 @@ def test_a_compressed_contact_relaxes_in_the_fluid_within_a_few_steps(tmp_path, 
     print("contact force / start", f / f0, "fluid, sphere speed / 25 mm/s", umax / speed,
           vmax / speed)
     assert relaxed == bodies, (f / f0, umax / speed, vmax / speed)
+
+
+@pytest.mark.parametrize("sets, says", [
+    (["forcing.solver=passes"], "solver: cg (this scene: passes)"),
+    (["time.viscous=explicit", "time.dt=auto"], "an implicit time.viscous"),
+    (["interactions=[]"], "interactions (a DEM)")])
+def test_contact_bodies_where_they_cannot_act_are_refused_naming_what_is_missing(tmp_path, sets,
+                                                                                 says):
+    """Bodies exist only in the implicit marker solve with a DEM: a scene that sets
+    contact_bodies without it is refused at forcing.contact_bodies, naming what it lacks."""
+    from ibmflow.config.loader import ConfigError
+
+    scene = _pair_scene(tmp_path, True)
+    with pytest.raises(ConfigError) as exc:
+        load_scene(scene.model_dump(mode="json"), sets)
+    msgs = dict(exc.value.errors)
+    assert says in msgs["forcing.contact_bodies"], msgs

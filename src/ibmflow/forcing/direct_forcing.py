@@ -90,6 +90,21 @@ class DirectForcing(ForcingScheme):
             return self.retraction if self.retraction is not None else RETRACTION[self.solver]
 
     @classmethod
+    def check(cls, params, scene) -> list[tuple[str, str]]:
+        errors = super().check(params, scene)
+        if params.contact_bodies is not None:  # bodies exist only in the implicit marker solve
+            missing = [why for bad, why in (
+                (params.solver != "cg", f"solver: cg (this scene: {params.solver})"),
+                (scene.time.viscous == "explicit", "an implicit time.viscous (crank_nicolson or "
+                                                   "backward_euler; this scene: explicit)"),
+                (not getattr(scene, "interactions", []), "interactions (a DEM)")) if bad]
+            if missing:
+                errors.append(("forcing.contact_bodies", "touching particles are one body only "
+                               "in the marker solve inside the implicit viscous step with a DEM; "
+                               "it needs " + ", ".join(missing) + "; unset it or add them"))
+        return errors
+
+    @classmethod
     def large_dt_refusal(cls, params) -> str:
         if params.solver != "cg":
             return ("direct_forcing with solver: passes forces the fluid outside the implicit "
