@@ -31,7 +31,8 @@ from ibmflow.box import minimum_image
 # body, offset each particle's centre from its body's mass centre
 StageMotion = namedtuple("StageMotion", "V W V0 W0 C K free6 label offset")
 
-Bodies = namedtuple("Bodies", "label count offset mass inertia pairs")
+# label each particle's body, shared whether that body has other members too
+Bodies = namedtuple("Bodies", "label count offset mass inertia pairs shared")
 
 
 def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass, inertia):
@@ -48,10 +49,12 @@ def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass,
         h = np.linalg.norm(d, axis=1) - radius[i] - radius[j]
         keep = (h < gap * np.minimum(radius[i], radius[j])) & joinable[i] & joinable[j] & (i != j)
         pairs = pairs[keep]
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
-    count, label = connected_components(graph, directed=False)
+    count, label = n, np.arange(n)
     rel = np.zeros((n, 3))
     if len(pairs):
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                           shape=(n, n)).tocsr()
+        count, label = connected_components(graph, directed=False)
         first = np.full(count, -1)
         first[label[::-1]] = np.arange(n)[::-1]
         for root in first[np.bincount(label, minlength=count) > 1]:
@@ -68,7 +71,8 @@ def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass,
         offset[:, :, None] * offset[:, None, :]
     body_inertia = np.zeros((count, 3, 3))
     np.add.at(body_inertia, label, per)
-    return Bodies(label, count, offset, m, body_inertia, pairs)
+    shared = (np.bincount(label, minlength=count) > 1)[label]
+    return Bodies(label, count, offset, m, body_inertia, pairs, shared)
 
 
 def body_sums(b: Bodies, force, torque):

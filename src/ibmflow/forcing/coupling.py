@@ -163,7 +163,7 @@ class ParticleCoupling:
                                self.grid.lengths, self.grid.periodic, m, inertia)
         self.bodies = b
         # a body of one keeps its particle's held directions; a larger one is free
-        alone = (np.bincount(b.label, minlength=b.count) == 1)[b.label]
+        alone = ~b.shared
         mb = np.ones((b.count, 3))
         fb = np.ones(b.count)
         mb[b.label[alone]] = moves[alone]
@@ -273,8 +273,7 @@ class ParticleCoupling:
             # a body's member: the hydrodynamic force its own markers took, with the DEM's
             # drag about v_n moved to the body's motion v_end (F - c (v - v_end)); its contacts
             # then carry the body's internal stress, which the solve's loads never held
-            mem = np.bincount(self.bodies.label, minlength=self.bodies.count)[
-                self.bodies.label] > 1
+            mem = self.bodies.shared
             self.motion_force[mem] = (self.hydro_force + self.drag_coefficient[:, None]
                                       * (v_end - self._v_start))[mem]
             self.motion_torque[mem] = (self.hydro_torque + self.rotation_coefficient[:, None]
