@@ -23,6 +23,9 @@ set:
   # touching spheres as one rigid body of the marker solve (docs/forcing.md, "Touching
   # particles as one body"): without it the contacts' self-stress is carried by the fluid
   forcing.contact_bodies: 0.01
+  # only the 3-core of the touching pairs and the spheres it holds are rigid (docs/forcing.md,
+  # "Which touching particles are rigid"): the spring-dashpot has no rolling resistance
+  forcing.body_core: 3
 constants:
   half_height: "6 um"
   strain: 0.5

@@ -56,6 +56,30 @@ def test_bodies_link_touching_free_particles_across_a_periodic_side():
     np.testing.assert_allclose(tb[k], 0.0, atol=1e-15)
 
 
+def test_only_particles_held_by_three_touching_neighbours_make_a_body_with_body_core_3():
+    """A tetrahedron of four touching spheres (three neighbours each), a fifth sphere resting
+    on two of them and a sixth hanging from the fifth: with body_core 3 the 3-core of the
+    contact graph (Seidman 1983) is the tetrahedron; the fifth, touching it, moves with it,
+    and the sixth, held only by the fifth, is a body of its own; with body_core 1 all six are
+    one connected body."""
+    s = 1.0  # unit spheres of diameter 1 touching at the tetrahedron's edges
+    tet = np.array([[0, 0, 0], [s, 0, 0], [s / 2, s * 3**0.5 / 2, 0],
+                    [s / 2, s * 3**0.5 / 6, s * (2 / 3) ** 0.5]])
+    fifth = np.array([s / 2, -s * 3**0.5 / 2, 0.0])  # touches spheres 0 and 1
+    sixth = fifth + [0.0, -s, 0.0]
+    pos = np.vstack([tet, fifth, sixth]) + 2.0
+    r = np.full(6, 0.5)
+    m, inertia = np.ones(6), np.full(6, 0.1)
+    pairs = [[a, b] for a in range(6) for b in range(a + 1, 6)]  # the Verlet list: all
+    L, per = np.full(3, 10.0), [True] * 3
+    b3 = find_bodies(pos, r, np.ones(6, bool), pairs, 1e-6, L, per, m, inertia, core=3)
+    assert b3.count == 2 and len(set(b3.label[:5])) == 1 and b3.label[5] != b3.label[0]
+    assert list(b3.shared) == [True] * 5 + [False]
+    b1 = find_bodies(pos, r, np.ones(6, bool), pairs, 1e-6, L, per, m, inertia, core=1)
+    assert b1.count == 1 and b1.shared.all()
+    np.testing.assert_allclose(b1.mass, [6.0])
+
+
 def _pair_scene(tmp_path, bodies):
     """Two glass spheres of 1 um pressed together by 2 nm (a two-sphere packing, taken as an
     aggregate) at the centre of a periodic 4 um box of the seed's fluid at rest, 5 cells per
@@ -130,3 +154,15 @@ def test_contact_bodies_where_they_cannot_act_are_refused_naming_what_is_missing
         load_scene(scene.model_dump(mode="json"), sets)
     msgs = dict(exc.value.errors)
     assert says in msgs["forcing.contact_bodies"], msgs
+
+
+def test_body_core_without_contact_bodies_is_refused_naming_both_fields(tmp_path):
+    """body_core counts touching neighbours inside a body: without contact_bodies there are no
+    bodies, and the scene is refused at forcing.body_core, naming contact_bodies."""
+    from ibmflow.config.loader import ConfigError
+
+    scene = _pair_scene(tmp_path, False)
+    with pytest.raises(ConfigError) as exc:
+        load_scene(scene.model_dump(mode="json"), ["forcing.body_core=3"])
+    msgs = dict(exc.value.errors)
+    assert "forcing.contact_bodies" in msgs["forcing.body_core"], msgs

@@ -35,12 +35,30 @@ StageMotion = namedtuple("StageMotion", "V W V0 W0 C K free6 label offset")
 Bodies = namedtuple("Bodies", "label count offset mass inertia pairs shared")
 
 
-def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass, inertia):
+def contact_core(pairs, n, k):
+    """The k-core of the contact graph (Seidman 1983): the particles left with at least k
+    links among themselves once those with fewer are taken away, over and over; (n,) bool."""
+    alive = np.ones(n, bool)
+    while k > 1 and len(pairs):
+        both = alive[pairs[:, 0]] & alive[pairs[:, 1]]
+        deg = np.bincount(pairs[both].ravel(), minlength=n)
+        weak = alive & (deg < k)
+        if not weak.any():
+            break
+        alive &= ~weak
+    return alive
+
+
+def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass, inertia,
+                core=1):
     """Bodies of the particles: the connected sets of ``joinable`` particles linked by
-    ``pairs`` (particle indices) whose surface gap is below ``gap`` times the smaller radius;
-    every other particle a body of its own. ``mass`` and ``inertia`` (n,) per particle (with
-    their virtual masses): offsets from the body's mass centre (unwrapped across periodic
-    sides along the links), body mass (nb,) and inertia tensor about the centre (nb, 3, 3)."""
+    ``pairs`` (particle indices) whose surface gap is below ``gap`` times the smaller radius,
+    taken from the ``core``-core of those links (the particles left with at least ``core``
+    touching neighbours among themselves) with the particles that touch it; every other
+    particle a body of its own. ``mass`` and
+    ``inertia`` (n,) per particle (with their virtual masses): offsets from the body's mass
+    centre (unwrapped across periodic sides along the links), body mass (nb,) and inertia
+    tensor about the centre (nb, 3, 3)."""
     n = len(position)
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     if len(pairs):
@@ -49,6 +67,9 @@ def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass,
         h = np.linalg.norm(d, axis=1) - radius[i] - radius[j]
         keep = (h < gap * np.minimum(radius[i], radius[j])) & joinable[i] & joinable[j] & (i != j)
         pairs = pairs[keep]
+        alive = contact_core(pairs, n, core)
+        # the core's links, and those of particles it holds by fewer (at its surface)
+        pairs = pairs[alive[pairs[:, 0]] | alive[pairs[:, 1]]]
     count, label = n, np.arange(n)
     rel = np.zeros((n, 3))
     if len(pairs):

@@ -81,6 +81,8 @@ class ParticleCoupling:
         # (a fraction of the smaller radius; ``ibmflow.forcing.bodies``): the scheme's
         # ``contact_bodies``, with ``near_pairs`` (callable: candidate pairs) set by the owner
         self.body_gap = getattr(scheme.params, "contact_bodies", None)
+        # a particle joins a body with at least this many touching neighbours in it
+        self.body_core = getattr(scheme.params, "body_core", 1)
         self.near_pairs = None
         self.bodies = None
         self._dt_prev = 0.0
@@ -160,7 +162,8 @@ class ParticleCoupling:
             pairs = self.near_pairs()
         joinable = (moves.min(axis=1) > 0.0) & (free > 0.0)
         b = bodies.find_bodies(st.position, st.radius, joinable, pairs, self.body_gap or 0.0,
-                               self.grid.lengths, self.grid.periodic, m, inertia)
+                               self.grid.lengths, self.grid.periodic, m, inertia,
+                               self.body_core)
         self.bodies = b
         # a body of one keeps its particle's held directions; a larger one is free
         alone = ~b.shared

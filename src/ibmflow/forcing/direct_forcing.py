@@ -82,6 +82,12 @@ class DirectForcing(ForcingScheme):
                               "contacts carrying its internal stress (docs/forcing.md, "
                               "'Touching particles as one body'); unset: each particle alone, "
                               "its last contact force a known load")
+        body_core: Annotated[int, Field(ge=1, le=12)] = Field(
+            1, description="with contact_bodies: a particle belongs to a body only with at "
+                           "least this many touching neighbours in it (the k-core of the "
+                           "contact graph); 3 for frictional contacts without rolling "
+                           "resistance, which hold a sphere from three (docs/forcing.md, "
+                           "'Which touching particles are rigid'); 1: every connected set")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
             1.0, description="marker spacing on the surface in grid spacings")
 
@@ -102,6 +108,10 @@ class DirectForcing(ForcingScheme):
                 errors.append(("forcing.contact_bodies", "touching particles are one body only "
                                "in the marker solve inside the implicit viscous step with a DEM; "
                                "it needs " + ", ".join(missing) + "; unset it or add them"))
+        if params.body_core != 1 and params.contact_bodies is None:
+            errors.append(("forcing.body_core", f"{params.body_core} neighbours make a body "
+                           "only with forcing.contact_bodies (the gap below which particles "
+                           "touch); set it, or leave body_core at 1"))
         return errors
 
     @classmethod
