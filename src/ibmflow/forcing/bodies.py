@@ -11,7 +11,10 @@ fluid moves with its mean motion (Sharma & Patankar 2005, JCP 205, 439): the bod
 and spin carry its momentum, the internal contact forces cancel in its loads, and each member's
 own markers give the hydrodynamic force it then hands the DEM, whose contacts carry the
 internal stress. A single particle is a body of one, and the algebra reduces to the
-particle's own.
+particle's own. With ``body_core`` k > 1 only the k-core of the touching pairs (Seidman 1983,
+Social Networks 5, 269) and the particles touching it are rigid: contacts without rolling
+resistance hold a sphere from three points (docs/forcing.md, "Which touching particles are
+rigid").
 """
 
 from __future__ import annotations

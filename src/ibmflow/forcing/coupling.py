@@ -81,7 +81,7 @@ class ParticleCoupling:
         # (a fraction of the smaller radius; ``ibmflow.forcing.bodies``): the scheme's
         # ``contact_bodies``, with ``near_pairs`` (callable: candidate pairs) set by the owner
         self.body_gap = getattr(scheme.params, "contact_bodies", None)
-        # a particle joins a body with at least this many touching neighbours in it
+        # bodies from the k-core of the touching pairs and the particles touching it
         self.body_core = getattr(scheme.params, "body_core", 1)
         self.near_pairs = None
         self.bodies = None

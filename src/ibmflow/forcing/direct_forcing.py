@@ -83,11 +83,13 @@ class DirectForcing(ForcingScheme):
                               "'Touching particles as one body'); unset: each particle alone, "
                               "its last contact force a known load")
         body_core: Annotated[int, Field(ge=1, le=12)] = Field(
-            1, description="with contact_bodies: a particle belongs to a body only with at "
-                           "least this many touching neighbours in it (the k-core of the "
-                           "contact graph); 3 for frictional contacts without rolling "
-                           "resistance, which hold a sphere from three (docs/forcing.md, "
-                           "'Which touching particles are rigid'); 1: every connected set")
+            1, description="with contact_bodies: the bodies are the connected sets of the "
+                           "k-core of the touching pairs (the particles left with at least "
+                           "this many touching neighbours among themselves) with the "
+                           "particles that touch them; 3 for frictional contacts without "
+                           "rolling resistance, which hold a sphere from three points "
+                           "(docs/forcing.md, 'Which touching particles are rigid'); 1: "
+                           "every connected set")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
             1.0, description="marker spacing on the surface in grid spacings")
 
