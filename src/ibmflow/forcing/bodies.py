@@ -58,10 +58,9 @@ def find_bodies(position, radius, joinable, pairs, gap, lengths, periodic, mass,
     ``pairs`` (particle indices) whose surface gap is below ``gap`` times the smaller radius,
     taken from the ``core``-core of those links (the particles left with at least ``core``
     touching neighbours among themselves) with the particles that touch it; every other
-    particle a body of its own. ``mass`` and
-    ``inertia`` (n,) per particle (with their virtual masses): offsets from the body's mass
-    centre (unwrapped across periodic sides along the links), body mass (nb,) and inertia
-    tensor about the centre (nb, 3, 3)."""
+    particle a body of its own. ``mass`` and ``inertia`` (n,) per particle (with their virtual
+    masses): offsets from the body's mass centre (unwrapped across periodic sides along the
+    links), body mass (nb,) and inertia tensor about the centre (nb, 3, 3)."""
     n = len(position)
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     if len(pairs):
