@@ -31,6 +31,6 @@ particles:
            velocity: [1.5627, 0, 0], angular_velocity: [0, -185845, 0],
            constraint: lateral_fixed}
 forcing: {kind: direct_forcing}
-time: {end: 7.0e-6, dt: auto, cfl: 0.9, viscous: explicit}
+time: {end: 7.0e-6, dt: auto, cfl: 0.9, viscous: explicit, advection: galilean}
 averaging: {fraction: 0.5}
 reference: {kind: duct_lift}

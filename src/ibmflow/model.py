@@ -62,7 +62,8 @@ def _fluid(m: Model, scene: BaseScene, threads: int) -> None:
         drive = Drive("pressure_gradient", "xyz".index(drv.axis), drv.value / m.rho)
     elif drv.kind == "bulk_velocity":
         drive = Drive("bulk_velocity", "xyz".index(drv.axis), drv.value)
-    m.fluid = FluidSolver(m.grid, m.nu, scene.time.viscous, drive, threads, scene.time.scheme)
+    m.fluid = FluidSolver(m.grid, m.nu, scene.time.viscous, drive, threads, scene.time.scheme,
+                          scene.time.advection)
     init = REGISTRIES["initial"].get(scene.initial.kind)
     m.fluid.set_velocity(*init.velocity(scene.initial, m.grid, m.nu, 0.0))
 

@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 
+from ibmflow.fluid.galilean import D4_WAVENUMBER_MAX
 from ibmflow.fluid.timestepper import RK3_IMAG_BOUND, viscous_dt_limit
 from ibmflow.particles.state import FIXED
 
@@ -35,6 +36,10 @@ class TimeStepControl:
                 warnings.warn(f"time.viscous: {scene.time.viscous} with particles: dt is held to "
                               f"the explicit viscous limit ({scene.time.cfl:g} x "
                               f"{self.viscous_limit:.4g} s): {why}", stacklevel=3)
+        # the largest modified wavenumber (times h) of advection along each axis: 1 for the
+        # central scheme, 1.37 along the lines time.advection: galilean corrects
+        self.wavenumber = [D4_WAVENUMBER_MAX if a in getattr(m.fluid, "line_axes", ()) else 1.0
+                           for a in range(3)]
         self.limit = ""  # what set the last dt
         self.limits: dict[str, int] = {}  # and how many steps each limit set
 
@@ -66,7 +71,8 @@ class TimeStepControl:
         t = self.scene.time
         speeds = sim.fluid.max_speeds()
         h = sim.grid.spacing
-        rate = sum(max(s, self.velocity_scale) / hi for s, hi in zip(speeds, h))
+        rate = sum(max(s, self.velocity_scale) / hi * k
+                   for s, hi, k in zip(speeds, h, self.wavenumber))
         if not math.isfinite(rate):
             sim.guard.fail("velocity", "non-finite velocity", where=sim.guard.where_nonfinite())
         coupling = sim.forcing
@@ -79,7 +85,8 @@ class TimeStepControl:
             # forward-Euler advection (central) with theta >= 1/2 implicit diffusion: each Fourier
             # mode keeps |g| <= 1 when (omega dt)^2 <= 2 nu lambda dt, i.e. dt <= 2 nu / |u|^2
             # (Cauchy-Schwarz over the axes; frozen-coefficient analysis)
-            speed2 = sum(max(s, self.velocity_scale) ** 2 for s in speeds)
+            speed2 = sum((max(s, self.velocity_scale) * k) ** 2
+                         for s, k in zip(speeds, self.wavenumber))
             if speed2 > 0 and t.cfl * 2.0 * sim.fluid.nu / speed2 < dt:
                 dt, why = t.cfl * 2.0 * sim.fluid.nu / speed2, "forward-Euler advection bound"
         if self.held_viscous and t.cfl * self.viscous_limit < dt:

@@ -124,6 +124,8 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
                                           f"viscous limit of this grid, up to which {t.viscous} "
                                           f"with particles is accurate here: {why}; lower dt or "
                                           f"use dt: auto"))
+        if t.advection == "galilean":
+            errors += _galilean_errors(dom)
         if t.scheme == "euler" and t.viscous == "explicit":
             errors.append(("time.scheme", "euler takes advection forward Euler, stable only with "
                                           "the viscous term implicit: set time.viscous: "
@@ -166,6 +168,15 @@ def cross_check(scene: BaseScene) -> list[tuple[str, str]]:
 
     errors += check_scene(scene)
     return errors
+
+
+def _galilean_errors(dom) -> list[tuple[str, str]]:
+    per = [(ax, n) for ax, n, p in zip("xyz", dom.cells, dom.periodic) if p]
+    if not per:
+        return [("time.advection", "galilean corrects advection along periodic axes; this "
+                                   "domain has none (use central)")]
+    return [("time.advection", f"galilean needs at least 5 cells along each periodic axis "
+                               f"(its stencil spans 5); {ax} has {n}") for ax, n in per if n < 5]
 
 
 def _outer_step(scene: BaseScene) -> tuple[float, str] | None:

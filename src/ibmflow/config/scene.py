@@ -163,6 +163,12 @@ class TimeConfig(Model):
                            "forward Euler and the viscous term implicit over the step (needs "
                            "viscous crank_nicolson or backward_euler): a third of the implicit "
                            "solves, for Stokes-regime scenes far past the explicit viscous limit")
+    advection: Literal["central", "galilean"] = Field(
+        "central", description="central: the second-order energy-conserving divergence form; "
+                               "galilean: plus advection by each periodic line's mean velocity "
+                               "to fourth order (conservative), so a uniform shift of the flow "
+                               "moves the scheme's error only at fourth order; needs at least 5 "
+                               "cells along each periodic axis (ibmflow.fluid.galilean)")
     steady_tolerance: Annotated[float, Field(gt=0)] | None = Field(
         None, description="stop when max|du/dt| * T_visc / max|u| falls below this "
                           "(T_visc = l^2/nu, l the smallest distance between walls, else the smallest box length)")

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ibmflow.fluid import galilean
 from ibmflow.fluid import operators as ops
 from ibmflow.fluid.poisson import (DIRICHLET_CELL, DIRICHLET_FACE, NEUMANN, PERIODIC,
                                    SpectralSolver, eigenvalues)
@@ -55,17 +56,26 @@ def viscous_dt_limit(grid: Grid, nu: float) -> float:
 # implicit fraction theta of the viscous term per RK stage (Crank–Nicolson 1/2, backward Euler 1)
 VISCOUS_THETA = {"explicit": 0.0, "crank_nicolson": 0.5, "backward_euler": 1.0}
 DAMPED_STEPS = 2  # backward-Euler steps of one-stage Crank–Nicolson after a start
+ADVECTION = ("central", "galilean")
+
+
+def galilean_axes(grid: Grid) -> tuple[int, ...]:
+    """The axes ``time.advection: galilean`` corrects along: the periodic ones."""
+    return tuple(a for a in range(3) if grid.periodic[a])
 
 
 class FluidSolver:
     def __init__(self, grid: Grid, nu: float, viscous: str = "explicit", drive: Drive = Drive(),
-                 workers: int = 1, scheme: str = "rk3"):
+                 workers: int = 1, scheme: str = "rk3", advection: str = "central"):
         if viscous not in VISCOUS_THETA:
             raise ValueError(f"viscous must be one of {', '.join(VISCOUS_THETA)}, got {viscous!r}")
         if scheme not in STAGES or (scheme == "euler" and viscous == "explicit"):
             raise ValueError(f"scheme must be rk3, or euler with an implicit viscous term; got "
                              f"{scheme!r} with viscous {viscous!r}")
         self.stages = STAGES[scheme]  # (gamma, zeta) of each stage
+        if advection not in ADVECTION:
+            raise ValueError(f"advection must be one of {', '.join(ADVECTION)}, got {advection!r}")
+        self.advection = advection
         self.grid = grid
         self.nu = nu
         self.viscous = viscous
@@ -76,6 +86,9 @@ class FluidSolver:
         self._star = (z(), z(), z())
         self._hold = (z(), z(), z())
         self._rhs = np.zeros(grid.cells)
+        # time.advection: galilean corrects along every periodic axis (ibmflow.fluid.galilean)
+        self.line_axes = galilean_axes(grid) if advection == "galilean" else ()
+        self._means = galilean.line_scratch(self.u.shape, self.line_axes)
         kinds = tuple(PERIODIC if per else NEUMANN for per in grid.periodic)
         self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers, line_solve=True)
         self.helmholtz: list[SpectralSolver] = []
@@ -147,6 +160,9 @@ class FluidSolver:
                            self.nu if explicit else 0.0, gam * dt, zet * dt,
                            0.0 if explicit else (1.0 - theta) * adt * self.nu,
                            f[0], f[1], f[2])
+        if self.line_axes:
+            galilean.correct(self.line_axes, g.spacing, self.velocity, self._star, self._hold,
+                             gam * dt, self._means)
         g.fill_velocity(self._star)
         if self._incremental:
             # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
