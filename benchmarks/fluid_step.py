@@ -12,6 +12,10 @@ reading 4 and writing 3 (25 doubles), plus with Crank–Nicolson the Helmholtz s
 writing 3 each (31): 600 or 744 bytes per cell and step.
 
     python benchmarks/fluid_step.py [--steps 7] [--grids 128x64x64,128x128x128] [--threads 1,2]
+                                    [--advection central,galilean]
+
+``--advection central,galilean`` times both advection schemes (``time.advection``), the one
+after the other for each grid, viscous term and thread count.
 """
 
 from __future__ import annotations
@@ -46,11 +50,12 @@ def persistent_bytes(solver: FluidSolver) -> int:
     return total
 
 
-def measure(cells, threads, viscous, steps):
+def measure(cells, threads, viscous, steps, advection="central"):
     numba.set_num_threads(threads)
     grid = Grid(cells, (2.0, 1.0, 1.0), (True, False, False))
     nu = 1e-3
-    solver = FluidSolver(grid, nu, viscous, Drive("bulk_velocity", 0, 1.0), workers=threads)
+    solver = FluidSolver(grid, nu, viscous, Drive("bulk_velocity", 0, 1.0), workers=threads,
+                         advection=advection)
     rng = np.random.default_rng(0)
     solver.set_velocity(*(1.0 + 0.1 * rng.standard_normal(grid.shape) for _ in range(3)))
     dt = 0.5 * viscous_dt_limit(grid, nu)
@@ -77,22 +82,24 @@ def main() -> None:
     ap.add_argument("--grids", default="128x64x64,128x128x128")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--viscous", default="explicit,crank_nicolson")
+    ap.add_argument("--advection", default="central")
     args = ap.parse_args()
     grids = [tuple(int(c) for c in g.split("x")) for g in args.grids.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
     print(f"numba {numba.__version__}, threads available {numba.config.NUMBA_NUM_THREADS}")
     line, bw = bandwidth_line(threads)
     print(line)
-    print(f"{'grid (x flow)':>14} {'viscous':>15} {'threads':>7} {'ns/cell/step':>13} "
+    print(f"{'grid (x flow)':>14} {'viscous':>15} {'advection':>9} {'threads':>7} "
+          f"{'ns/cell/step':>13} "
           f"{'min':>7} {'x floor':>8} {'doubles/cell':>13} {'(kept)':>7}")
     for cells in grids:
         for viscous in args.viscous.split(","):
-            for th in threads:
-                r = measure(cells, th, viscous, args.steps)
+            for th, adv in ((t, a) for t in threads for a in args.advection.split(",")):
+                r = measure(cells, th, viscous, args.steps, adv)
                 floor = floor_ns(8 * FLOOR_DOUBLES[viscous], bw[th])
-                print(f"{'x'.join(map(str, cells)):>14} {viscous:>15} {th:>7} {r['ns']:13.1f} "
-                      f"{r['min_ns']:7.1f} {r['ns'] / floor:8.1f} {r['doubles']:13.1f} "
-                      f"{r['persistent']:7.1f}", flush=True)
+                print(f"{'x'.join(map(str, cells)):>14} {viscous:>15} {adv:>9} {th:>7} "
+                      f"{r['ns']:13.1f} {r['min_ns']:7.1f} {r['ns'] / floor:8.1f} "
+                      f"{r['doubles']:13.1f} {r['persistent']:7.1f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -27,10 +27,10 @@ derive:
   u_max: "Re * fluid.viscosity / (fluid.density * D_h)"
   # the grid's speed along the flow (docs/forcing.md, "Lift in a frame moving with the
   # sphere"): the four walls slide at -frame_u and the bulk velocity is shifted alike. 0 is the
-  # lab frame; "u_max * (1 - z_over_h^2)" keeps the sphere nearly still on the grid, which
-  # removes the lab frame's advection error (linear in the sphere's speed across the grid)
-  # but leaves the bias of the sphere's one place in its cell, large for volume fraction and
-  # ghost cell at 5 cells per diameter
+  # lab frame; "u_max * (1 - z_over_h^2)" keeps the sphere nearly still on the grid, with the
+  # bias of the sphere's one place in its cell, large for volume fraction and ghost cell at 5
+  # cells per diameter. The example's time.advection: galilean removes the lab frame's
+  # second-order advection error linear in the sphere's speed across the grid
   frame_u: "0"
   driving.value: "u_max / umax_over_ubulk - frame_u"
   initial.bulk_velocity: "driving.value"
