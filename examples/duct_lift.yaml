@@ -8,6 +8,8 @@
 # at z/h = 0.5 (h the half height); it starts at the undisturbed local velocity and half the local
 # vorticity. Reports the lift F_L and f_L = F_L D_h^2 / (rho u_max^2 d^4) (seed eq. 3) as means
 # over the second half of the run (averaging.fraction) with their spread and drift.
+# time.advection: galilean takes the advection by the flow's line means to fourth order, which
+# removes the error linear in the sphere's speed across the grid (docs/forcing.md).
 # Move the sphere with --set particles.groups.0.items.0.position=[5e-6,5e-6,Z]; about 3.5 min on
 # 2 cores. benchmarks/seed_lift_profile.py runs the profile and finds z_eq.
 name: duct_lift
