@@ -352,7 +352,7 @@ def test_union_paths_are_rewritten():
 def test_unknown_keys_list_what_is_allowed_and_the_nearest():
     (loc, msg), = errors_of(with_(BASE, "time.stedy_tolerance", 1e-6))
     assert loc == "time.stedy_tolerance"
-    assert "allowed here: end, steps, dt, cfl, dt_max, viscous, scheme, steady_tolerance" in msg
+    assert "allowed here: end, steps, dt, cfl, dt_max, viscous, scheme, advection, steady_tolerance" in msg
     assert "did you mean 'steady_tolerance'?" in msg
     data = {**BASE, "particles": {"groups": [{"kind": "lattice", "n": [1, 1, 1], "radius": 1e-6,
                                               "density": 1, "regoin": None}]},
