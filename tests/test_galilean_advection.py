@@ -19,8 +19,7 @@ from ibmflow.grid import Grid
 
 
 def _grid(n, walls_z=False):
-    g = Grid((n, 8, 8), (1.0, 1.0, 1.0), (True, True, not walls_z))
-    return g
+    return Grid((n, 8, 8), (1.0, 1.0, 1.0), (True, True, not walls_z))
 
 
 def _advection(g, fields, advection):

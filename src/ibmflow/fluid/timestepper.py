@@ -59,11 +59,6 @@ DAMPED_STEPS = 2  # backward-Euler steps of one-stage Crank–Nicolson after a s
 ADVECTION = ("central", "galilean")
 
 
-def galilean_axes(grid: Grid) -> tuple[int, ...]:
-    """The axes ``time.advection: galilean`` corrects along: the periodic ones."""
-    return tuple(a for a in range(3) if grid.periodic[a])
-
-
 class FluidSolver:
     def __init__(self, grid: Grid, nu: float, viscous: str = "explicit", drive: Drive = Drive(),
                  workers: int = 1, scheme: str = "rk3", advection: str = "central"):
@@ -75,7 +70,6 @@ class FluidSolver:
         self.stages = STAGES[scheme]  # (gamma, zeta) of each stage
         if advection not in ADVECTION:
             raise ValueError(f"advection must be one of {', '.join(ADVECTION)}, got {advection!r}")
-        self.advection = advection
         self.grid = grid
         self.nu = nu
         self.viscous = viscous
@@ -87,7 +81,8 @@ class FluidSolver:
         self._hold = (z(), z(), z())
         self._rhs = np.zeros(grid.cells)
         # time.advection: galilean corrects along every periodic axis (ibmflow.fluid.galilean)
-        self.line_axes = galilean_axes(grid) if advection == "galilean" else ()
+        self.line_axes = (tuple(a for a in range(3) if grid.periodic[a])
+                          if advection == "galilean" else ())
         self._means = galilean.line_scratch(self.u.shape, self.line_axes)
         kinds = tuple(PERIODIC if per else NEUMANN for per in grid.periodic)
         self.poisson = SpectralSolver(kinds, grid.cells, grid.spacing, workers, line_solve=True)
