@@ -20,25 +20,34 @@ def advance(m: "Model", dt: float) -> None:
     """Advance every part of the scene ``m`` holds by ``dt``."""
     fluid, coupling, dem = m.fluid, m.coupling, m.dem
     if coupling is not None:
-        coupling.begin_step()  # geometry at the step's start positions
-    if fluid is not None:
-        before = coupling is not None and coupling.before_projection
-        after = coupling is not None and not before
-        fluid.begin_step(incremental=before and coupling.incremental)
-        for stage in range(len(fluid.stages)):
-            adt = fluid.predict(stage, dt)  # advection, explicit diffusion, driving
-            fluid.implicit_viscous()  # Crank–Nicolson or backward Euler only
-            if before:
-                coupling.force(fluid.predicted, stage, adt)  # direct forcing, ghost cell
-            fluid.project(adt)
-            if after:
-                coupling.force(fluid.velocity, stage, adt)  # volume fraction
-        fluid.end_step(dt)
-    if coupling is not None:
-        coupling.impulses(dt)  # hydrodynamic force and torque of the step
+        coupling.begin_step(dt)  # geometry at the start, or per stage at its middle
+    try:
+        if fluid is not None:
+            _stages(fluid, coupling, dt)
+        if coupling is not None:
+            coupling.impulses(dt)  # hydrodynamic force and torque of the step
+    finally:
+        if coupling is not None:
+            coupling.restore_positions()  # the stages' positions x_n + c dt u_n undone
     if dem is not None:
         dem.advance(dt, *(coupling.dem_load() if coupling is not None else (None,) * 4))
     elif coupling is not None and coupling.moving:
         coupling.move(dt)  # Newton–Euler without contacts
     if coupling is not None:
         coupling.end_motion(dt)
+
+
+def _stages(fluid, coupling, dt: float) -> None:
+    """The fluid's RK stages with the forcing in each."""
+    before = coupling is not None and coupling.before_projection
+    after = coupling is not None and not before
+    fluid.begin_step(incremental=before and coupling.incremental)
+    for stage in range(len(fluid.stages)):
+        adt = fluid.predict(stage, dt)  # advection, explicit diffusion, driving
+        fluid.implicit_viscous()  # Crank–Nicolson or backward Euler only
+        if before:
+            coupling.force(fluid.predicted, stage, adt)  # direct forcing, ghost cell
+        fluid.project(adt)
+        if after:
+            coupling.force(fluid.velocity, stage, adt)  # volume fraction
+    fluid.end_step(dt)

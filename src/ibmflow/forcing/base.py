@@ -18,7 +18,7 @@ approximation of the fluid inside (Uhlmann's (rho_p - rho_f) V du/dt) would divi
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
@@ -35,6 +35,14 @@ class CouplingParams(Model):
     virtual_mass: Annotated[float, Field(ge=0.0, le=4.0)] = Field(
         1.0, description="virtual-mass coefficient C_V of the stabilised particle update "
                          "(Schwarz et al. 2015); free particles need rho_p/rho_f + C_V >= 1.2")
+    stage_positions: Literal["midpoint", "start"] | None = Field(
+        None, description="where moving particles are in each RK stage's forcing: midpoint "
+                          "(at the middle of the stage, x_n + c dt u_n, a second-order "
+                          "quadrature of the forcing in time) or start (at the step's start "
+                          "in every stage, first order in the particle's speed across the "
+                          "grid); unset: midpoint for direct forcing and volume fraction with "
+                          "explicit diffusion, start otherwise (docs/forcing.md, 'Stage "
+                          "positions')")
 
 
 class ForcingScheme:
@@ -44,6 +52,8 @@ class ForcingScheme:
     fluid_solver = None  # the FluidSolver, set by the coupling
     margin = 3  # box margin in cells beyond the radius
     min_density_ratio: float | None = None  # free particles below this ratio are refused
+    # the stage positions an unset ``stage_positions`` takes with explicit diffusion
+    default_stage_positions = "midpoint"
 
     def __init__(self, params, grid, rho_f: float):
         self.params = params

@@ -1,7 +1,8 @@
 """Fluid–particle coupling: one forcing scheme, its geometry per step, impulses and rigid motion.
 
 Per step (``ibmflow.step.advance`` calls each part in its order): boxes and volume fractions at the
-particle positions (held over the three RK stages), the scheme's forcing in every stage, and the
+particle positions (moved to the middle of each RK stage, ``stage_times``), the scheme's forcing
+in every stage, and the
 impulses of the step give the hydrodynamic force and torque (see ibmflow.forcing.base for the formula). Without
 contact models the rigid bodies then move here (Newton–Euler, trapezoidal position update);
 with contact models the DEM solver moves them, holding that force over its sub-steps (past the
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ibmflow.box import minimum_image
+from ibmflow.box import minimum_image, wrap
 from ibmflow.forcing import bodies
 from ibmflow.forcing import geometry as geo
 from ibmflow.forcing import solid
@@ -87,6 +88,9 @@ class ParticleCoupling:
         self.bodies = None
         self._dt_prev = 0.0
         self._v_start = self._w_start = None  # the velocities the step started from
+        self.stage_times = stage_times(scheme, fluid)
+        self._p_start = None  # the positions the step started from, while stages move them
+        self._dt = 0.0
 
     # --- per step --------------------------------------------------------------------------------
     @property
@@ -99,14 +103,16 @@ class ParticleCoupling:
         """du/dt of each particle over the last step."""
         return self._accel
 
-    def begin_step(self) -> None:
-        st, g = self.state, self.grid
+    def begin_step(self, dt: float | None = None) -> None:
+        """Geometry at the step's start positions; with ``stage_times`` and a step ``dt``, each
+        stage's forcing takes its own (``force``), and the start's is built only where the
+        first step's inside-fluid integral needs it."""
+        st = self.state
+        staged = self.stage_times is not None and dt is not None and self.moving
+        self._dt = dt if staged else 0.0
         if self.moving or self._grouped_at is None:  # fixed particles: geometry once
-            sp = np.array(g.spacing)
-            self.origin = geo.box_origins(st.position, sp, self.B)
-            self.solid = solid.SolidRuns(st, self.origin, g, self.B, self._work)
-            self.scheme.update_geometry(st, self.origin, self.solid, self.B)
-            self._regroup()
+            if not staged or self._inside_prev is None:
+                self._geometry()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
         self._stage_time = 0.0
@@ -116,6 +122,27 @@ class ParticleCoupling:
             self._begin_motion()
         if self._inside_prev is None:  # the first step: the fluid in the particle as it starts
             self._inside_prev = self.inside_momentum()
+
+    def _geometry(self) -> None:
+        """Boxes, covered nodes and the scheme's stencils at the particles' present positions."""
+        st, g = self.state, self.grid
+        self.origin = geo.box_origins(st.position, np.array(g.spacing), self.B)
+        self.solid = solid.SolidRuns(st, self.origin, g, self.B, self._work)
+        self.scheme.update_geometry(st, self.origin, self.solid, self.B)
+        self._regroup()
+
+    def _stage_geometry(self, stage: int) -> None:
+        """The particles at the middle of RK stage ``stage``, x_n + c dt u_n (the stages'
+        forcing then sums to a second-order quadrature in time, sum_k adt_k c_k = dt / 2), and
+        the geometry there; ``restore_positions`` puts them back at x_n."""
+        if not self._dt:
+            return
+        st, g = self.state, self.grid
+        if self._p_start is None:
+            self._p_start = st.position.copy()
+        st.position[...] = self._p_start + self.stage_times[stage] * self._dt * self._v_start
+        wrap(st.position, g.lengths, g.periodic)
+        self._geometry()
 
     def _regroup(self) -> None:
         """Colour groups of non-overlapping boxes, rebuilt when particles moved over half a cell."""
@@ -207,6 +234,7 @@ class ParticleCoupling:
     def force(self, fields, stage: int, adt: float) -> None:
         """The scheme's forcing of RK stage ``stage`` on ``fields`` (ghosts filled after it); its
         impulse on the particles is summed over the step."""
+        self._stage_geometry(stage)
         self.scheme.begin_stage(stage, adt)
         if self.implicit_motion:
             self._stage_time += adt
@@ -231,8 +259,8 @@ class ParticleCoupling:
         """Hydrodynamic force and torque of the step from its impulses.
 
         The inside-fluid term is the change of rho_f int u dV over the moving particle: the
-        integral at the end of this step over this step's volume minus the one at the end of the
-        last step over the last step's volume. Each field is taken where its own step's forcing
+        integral at the end of this step over this step's (last stage's) volume minus the one at
+        the end of the last step over the last step's volume. Each field is taken where its own step's forcing
         acted, so once the flow around a moving sphere has its form, a rigid motion contributes
         exactly d(m_f u_p)/dt. The same region at both ends of a step would add
         -rho_f V omega x u_p every step (with it the seed's ch. 5 lift had the wrong sign).
@@ -283,6 +311,12 @@ class ParticleCoupling:
                                        * (w_end - self._w_start))[mem]
         self._dt_prev = dt
 
+    def restore_positions(self) -> None:
+        """The particles back at the step's start positions after the stages moved them."""
+        if self._p_start is not None:
+            self.state.position[...] = self._p_start
+            self._p_start = None
+
     def dem_load(self) -> tuple:
         """What the DEM's sub-steps hold: the motion force and torque, and the linearised drag
         coefficients where the step is past the explicit viscous limit (else None)."""
@@ -330,3 +364,16 @@ class ParticleCoupling:
                              if "inside_lin" in d else None)
         self.scheme.load_state_dict({k[len("scheme_"):]: np.array(v) for k, v in d.items()
                                      if k.startswith("scheme_")})
+
+
+def stage_times(scheme, fluid) -> list[float] | None:
+    """The fractions of the step at which each RK stage's forcing places moving particles, the
+    middle of each stage (c_(k-1) + c_k) / 2, or None where they stay at the step's start
+    (``stage_positions``; unset: the scheme's default with explicit diffusion, else start)."""
+    kind = getattr(scheme.params, "stage_positions", None)
+    if kind is None:
+        kind = scheme.default_stage_positions if fluid.viscous == "explicit" else "start"
+    if kind != "midpoint":
+        return None
+    ends = np.cumsum([g + z for g, z in fluid.stages])
+    return [float(c) for c in 0.5 * (np.concatenate(([0.0], ends[:-1])) + ends)]

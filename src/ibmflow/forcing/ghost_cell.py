@@ -274,6 +274,9 @@ class GhostCell(ForcingScheme):
     # accumulated as increments it grew without bound at small dt (a settling sphere blew up at
     # a quarter of the default dt); the full pressure of each stage is solved for instead
     incremental_pressure = False
+    # ghost nodes that change between stages give force spikes; midpoints gained nothing
+    # measurable on the lift (docs/forcing.md, "Stage positions")
+    default_stage_positions = "start"
 
     class Params(CouplingParams):
         kind: Literal["ghost_cell"] = "ghost_cell"
