@@ -14,7 +14,10 @@ Medians over the timed steps, after two warm-up steps (kernel compilation). Sche
 step are measured in the same process, interleaved, so their ratios come from one run.
 
     python benchmarks/forcing.py [--steps 5] [--threads 2] [--skip-small] [--skip-large]
-                                 [--schemes volume_fraction,ghost_cell]
+                                 [--schemes volume_fraction,ghost_cell,direct_forcing:start]
+
+A scheme written kind:start or kind:midpoint sets its ``forcing.stage_positions`` (where moving
+particles sit in each RK stage; midpoints build the geometry in every stage).
 """
 
 from __future__ import annotations
@@ -44,7 +47,8 @@ def scene(cells: int, length: float, particles: dict | None, kind: str | None) -
     }
     if particles is not None:
         d["particles"] = {"groups": [particles]}
-        d["forcing"] = {"kind": kind}
+        kind, _, positions = kind.partition(":")
+        d["forcing"] = {"kind": kind} | ({"stage_positions": positions} if positions else {})
     return d
 
 
@@ -75,7 +79,7 @@ def build(d: dict, threads: int):
     timer = Timer()
     if sim.forcing is not None:
         cp = sim.forcing
-        timer.wrap(cp, "begin_step", "geometry")
+        timer.wrap(cp, "_geometry", "geometry")  # at the step's start, or in every stage
         timer.wrap(cp.scheme, "apply", "forcing")
         timer.wrap(cp, "impulses", "impulse+motion")
         timer.wrap(cp, "move", "impulse+motion")
@@ -110,7 +114,7 @@ def per_particle(cpd: int, steps: int, threads: int, schemes=SCHEMES) -> None:
     for k in schemes:
         _, timer = sims[k]
         own = sum(timer.t.values()) / steps
-        print(f"  {k:16s} step {med[k] * 1e3:8.1f} ms, forcing {own / 8 * 1e3:7.2f} ms per particle "
+        print(f"  {k:22s} step {med[k] * 1e3:8.1f} ms, forcing {own / 8 * 1e3:7.2f} ms per particle "
               f"per step (timed inside the coupling; step difference {(med[k] - bare) / 8 * 1e3:.2f})")
 
 
@@ -132,7 +136,7 @@ def many(steps: int, threads: int, schemes=SCHEMES) -> None:
         sim, timer = sims[k]
         total = sum(timer.t.values()) / steps
         parts = ", ".join(f"{n} {v / steps * 1e3:.0f} ms" for n, v in timer.t.items())
-        print(f"  {k:16s} step {med[k] * 1e3:6.0f} ms, overhead {100 * (med[k] / bare - 1):6.1f} % "
+        print(f"  {k:22s} step {med[k] * 1e3:6.0f} ms, overhead {100 * (med[k] / bare - 1):6.1f} % "
               f"({(med[k] - bare) / 400 * 1e6:.0f} us per particle per step; {parts}; "
               f"sum {total * 1e3:.0f} ms)")
 
@@ -146,8 +150,9 @@ def main() -> None:
     ap.add_argument("--schemes", default=",".join(SCHEMES))
     a = ap.parse_args()
     schemes = tuple(a.schemes.split(","))
-    if not set(schemes) <= set(SCHEMES):
-        ap.error(f"--schemes: each of {', '.join(SCHEMES)}")
+    if not {k.partition(":")[0] for k in schemes} <= set(SCHEMES) or \
+            not {k.partition(":")[2] for k in schemes} <= {"", "start", "midpoint"}:
+        ap.error(f"--schemes: each of {', '.join(SCHEMES)}, optionally with :start or :midpoint")
     line, bw = bandwidth_line([a.threads])
     # the bare step's bandwidth floor: 600 bytes per cell (benchmarks/fluid_step.py)
     print(f"{line}; the bare step's floor {floor_ns(600, bw[a.threads]):.1f} ns per cell")

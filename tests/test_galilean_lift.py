@@ -6,7 +6,10 @@ and initial profile shifted alike, the sphere nearly still on the grid).
 Set-up of docs/forcing.md ("The seed's lift measurement", Galilean invariance): the seed's case 1
 (Re = 20 with u_max and D_h), direct forcing, 10 cells per diameter, periodic length 4 d,
 z/h = 0.3, free along the flow and in rotation, window t = 3.5-7 us, ``time.advection:
-galilean`` (the example's). About 2 x 80 s at CFL 0.9 and 2 x 160 s at CFL 0.45 on 2 cores.
+galilean`` (the example's), the sphere at the middle of each RK stage in the forcing (the
+default ``forcing.stage_positions``; at the step's start the lab frame was 4.4 % low at CFL 0.9).
+Measured 2026-12-24: lab 0.1946 / moving 0.1974 at CFL 0.9, 0.1979 / 0.1977 at 0.45. About
+2 x 100 s at CFL 0.9 and 2 x 190 s at CFL 0.45 on 2 cores.
 """
 
 from __future__ import annotations
@@ -44,12 +47,7 @@ def _lift(frame: str, cfl: float) -> float:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cfl", [
-    0.45,
-    pytest.param(0.9, marks=pytest.mark.xfail(strict=True, reason=(
-        "the lab frame's first-order dt error of a sphere swept across the grid: -4.4 % at "
-        "the default CFL (docs/forcing.md, Galilean invariance)"))),
-])
+@pytest.mark.parametrize("cfl", [0.9, 0.45])
 def test_lift_in_a_frame_moving_with_the_sphere(cfl):
     lab, moving = _lift("lab", cfl), _lift("moving", cfl)
     assert lab > 0 and moving > 0  # toward the wall inside the equilibrium (seed fig. 5-5)
