@@ -40,8 +40,8 @@ class CouplingParams(Model):
                           "(at the middle of the stage, x_n + c dt u_n, a second-order "
                           "quadrature of the forcing in time) or start (at the step's start "
                           "in every stage, first order in the particle's speed across the "
-                          "grid); unset: midpoint for direct forcing and volume fraction with "
-                          "explicit diffusion, start otherwise (docs/forcing.md, 'Stage "
+                          "grid); unset: midpoint for direct forcing with explicit diffusion, "
+                          "start otherwise (docs/forcing.md, 'Stage "
                           "positions')")
 
 
@@ -54,6 +54,7 @@ class ForcingScheme:
     min_density_ratio: float | None = None  # free particles below this ratio are refused
     # the stage positions an unset ``stage_positions`` takes with explicit diffusion
     default_stage_positions = "midpoint"
+    reads_covered = True  # whether ``apply`` reads the covered nodes (``update_geometry``'s solid)
 
     def __init__(self, params, grid, rho_f: float):
         self.params = params

@@ -123,11 +123,14 @@ class ParticleCoupling:
         if self._inside_prev is None:  # the first step: the fluid in the particle as it starts
             self._inside_prev = self.inside_momentum()
 
-    def _geometry(self) -> None:
-        """Boxes, covered nodes and the scheme's stencils at the particles' present positions."""
+    def _geometry(self, covered: bool = True) -> None:
+        """Boxes, covered nodes and the scheme's stencils at the particles' present positions;
+        ``covered`` False keeps the last covered nodes (a scheme that does not read them, in a
+        stage before the last, whose nodes the inside-fluid integral takes)."""
         st, g = self.state, self.grid
         self.origin = geo.box_origins(st.position, np.array(g.spacing), self.B)
-        self.solid = solid.SolidRuns(st, self.origin, g, self.B, self._work)
+        if covered or self.solid is None:
+            self.solid = solid.SolidRuns(st, self.origin, g, self.B, self._work)
         self.scheme.update_geometry(st, self.origin, self.solid, self.B)
         self._regroup()
 
@@ -142,7 +145,7 @@ class ParticleCoupling:
             self._p_start = st.position.copy()
         st.position[...] = self._p_start + self.stage_times[stage] * self._dt * self._v_start
         wrap(st.position, g.lengths, g.periodic)
-        self._geometry()
+        self._geometry(self.scheme.reads_covered or stage == len(self.stage_times) - 1)
 
     def _regroup(self) -> None:
         """Colour groups of non-overlapping boxes, rebuilt when particles moved over half a cell."""

@@ -37,6 +37,7 @@ RETRACTION = {"cg": 0.35, "passes": 0.3}
 
 class DirectForcing(ForcingScheme):
     stage = "pre_projection"
+    reads_covered = False  # markers only: the covered nodes are the inside-fluid integral's
 
     class Params(CouplingParams):
         kind: Literal["direct_forcing"] = "direct_forcing"

@@ -34,6 +34,9 @@ from ibmflow.workspace import Workspace
 class VolumeFraction(ForcingScheme):
     stage = "post_projection"
     margin = 2
+    # the stages' midpoints cut its first-order dt error by a third only (its relaxation of
+    # partly solid nodes is first order itself) at +20 % of the step: kept at the start
+    default_stage_positions = "start"
 
     class Params(CouplingParams):
         kind: Literal["volume_fraction"] = "volume_fraction"
