@@ -41,8 +41,8 @@ class CouplingParams(Model):
                           "quadrature of the forcing in time) or start (at the step's start "
                           "in every stage, first order in the particle's speed across the "
                           "grid); unset: midpoint for direct forcing with explicit diffusion, "
-                          "start otherwise (docs/forcing.md, 'Stage "
-                          "positions')")
+                          "start otherwise (docs/forcing.md, 'Answers "
+                          "converged in dt', item 5)")
 
 
 class ForcingScheme:

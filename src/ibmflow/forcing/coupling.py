@@ -1,9 +1,9 @@
 """Fluid–particle coupling: one forcing scheme, its geometry per step, impulses and rigid motion.
 
 Per step (``ibmflow.step.advance`` calls each part in its order): boxes and volume fractions at the
-particle positions (moved to the middle of each RK stage, ``stage_times``), the scheme's forcing
-in every stage, and the
-impulses of the step give the hydrodynamic force and torque (see ibmflow.forcing.base for the formula). Without
+particle positions (the step's start, or the middle of each RK stage: ``stage_times``), the
+scheme's forcing in every stage, and the impulses of the step give the hydrodynamic force and
+torque (see ibmflow.forcing.base for the formula). Without
 contact models the rigid bodies then move here (Newton–Euler, trapezoidal position update);
 with contact models the DEM solver moves them, holding that force over its sub-steps (past the
 explicit viscous limit with the drag linearised about the step's start, ``DemSolver.advance``).
@@ -263,10 +263,10 @@ class ParticleCoupling:
 
         The inside-fluid term is the change of rho_f int u dV over the moving particle: the
         integral at the end of this step over this step's (last stage's) volume minus the one at
-        the end of the last step over the last step's volume. Each field is taken where its own step's forcing
-        acted, so once the flow around a moving sphere has its form, a rigid motion contributes
-        exactly d(m_f u_p)/dt. The same region at both ends of a step would add
-        -rho_f V omega x u_p every step (with it the seed's ch. 5 lift had the wrong sign).
+        the end of the last step over the last step's volume. Each field is taken where its own
+        step's forcing acted, so once the flow around a moving sphere has its form, a rigid
+        motion contributes exactly d(m_f u_p)/dt. The same region at both ends of a step would
+        add -rho_f V omega x u_p every step (with it the seed's ch. 5 lift had the wrong sign).
         """
         lin, ang = self.inside_momentum()
         self.inside_change = (lin - self._inside_prev[0], ang - self._inside_prev[1])

@@ -275,7 +275,7 @@ class GhostCell(ForcingScheme):
     # a quarter of the default dt); the full pressure of each stage is solved for instead
     incremental_pressure = False
     # ghost nodes that change between stages give force spikes; midpoints gained nothing
-    # measurable on the lift (docs/forcing.md, "Stage positions")
+    # measurable on the lift (docs/forcing.md, "Answers converged in dt", item 5)
     default_stage_positions = "start"
 
     class Params(CouplingParams):
