@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ibmflow.forcing import geometry as geo
+from ibmflow.forcing import relaxation
 from ibmflow.forcing import solid
 from ibmflow.grid import Grid
 from ibmflow.particles.state import ParticleState
@@ -153,11 +154,12 @@ def test_inside_momentum_and_relaxation_match_the_dense_sums(case):
     # (the exponent as the fifth power of a unit rate, as in the last RK3 stage)
     ratio = 0.37
     rates = np.empty(sr.nodes)
-    solid.open_rates(sr.frac, ratio / 5, rates)
+    relaxation.open_rates(sr.frac, ratio / 5, rates)
     before = [f.copy() for f in fields]
     force, torque = np.zeros((1, 3)), np.zeros((1, 3))
-    solid.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity, st.position,
-                     origin, h, sr.rstart, sr.runs, rates, 5, dV, force, torque)
+    relaxation.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity,
+                          st.position, origin, h, sr.rstart, sr.runs, rates, 5, rates, False, dV,
+                          force, torque)
     want_f, want_t = np.zeros(3), np.zeros(3)
     for c in range(3):
         R = rel(c)
@@ -176,6 +178,26 @@ def test_inside_momentum_and_relaxation_match_the_dense_sums(case):
     assert np.allclose(force[0], want_f, rtol=1e-11, atol=1e-13)
     assert np.allclose(torque[0], want_t, rtol=1e-11, atol=1e-13)
 
+    # the exponential Euler step from the stage's start u0 (ibmflow.forcing.relaxation):
+    # U = u_s + e^-x (u0 - u_s) + phi_1(x) (u* - u0), x = -ratio ln(1 - alpha), gathered per node
+    start = tuple(rng.standard_normal(shape) for _ in range(3))
+    u0 = np.empty(sr.nodes)
+    relaxation.gather_runs(*solid.flat(start)[0], sh, 1, sr.rstart, sr.runs, u0)
+    for f, b in zip(fields, before):
+        f[...] = b
+    relaxation.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity,
+                          st.position, origin, h, sr.rstart, sr.runs, rates, 5, u0, True, dV,
+                          force, torque)
+    for c in range(3):
+        us = (st.velocity[0] + np.cross(st.angular_velocity[0], np.stack(rel(c), -1)))[..., c]
+        interior = (alpha[c] > 0) & (alpha[c] < 1)
+        x = -ratio * np.log1p(-alpha[c][interior])
+        want = us[interior] + np.exp(-x) * (start[c][interior] - us[interior]) \
+            - np.expm1(-x) / x * (before[c][interior] - start[c][interior])
+        assert np.allclose(fields[c][interior], want, rtol=1e-11, atol=1e-12)
+        solid_ = alpha[c] == 1
+        assert np.allclose(fields[c][solid_], us[solid_], rtol=1e-12, atol=1e-12)
+
 
 def test_stage_powers_of_the_unit_rate_keep_expm1_precision():
     """expm1(n x) from expm1(x) by E(a + b) = E(a) + E(b) + E(a) E(b): relative error at round-off
@@ -185,11 +207,11 @@ def test_stage_powers_of_the_unit_rate_keep_expm1_precision():
 
     for n in (1, 2, 5, 8, 15, 16):
         for x in (-40.0, -3.1, -0.7, -1e-3, -2.3e-8, -1e-14):
-            got = solid._expm1_times(math.expm1(x), n)
+            got = relaxation._expm1_times(math.expm1(x), n)
             want = math.expm1(n * x)
             assert abs(got - want) <= 1e-14 * abs(want) * n, (n, x, got, want)
-    assert solid._expm1_times(-1.0, 8) == -1.0  # a solid node: beta = 1 exactly
-    assert solid._expm1_times(0.0, 5) == 0.0
+    assert relaxation._expm1_times(-1.0, 8) == -1.0  # a solid node: beta = 1 exactly
+    assert relaxation._expm1_times(0.0, 5) == 0.0
 
 
 @pytest.mark.parametrize("case", CASES)

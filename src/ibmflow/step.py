@@ -43,6 +43,8 @@ def _stages(fluid, coupling, dt: float) -> None:
     after = coupling is not None and not before
     fluid.begin_step(incremental=before and coupling.incremental)
     for stage in range(len(fluid.stages)):
+        if coupling is not None:
+            coupling.prepare_stage(fluid.velocity, stage)  # the stage's geometry
         adt = fluid.predict(stage, dt)  # advection, explicit diffusion, driving
         fluid.implicit_viscous()  # Crank–Nicolson or backward Euler only
         if before:

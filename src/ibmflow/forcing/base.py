@@ -83,6 +83,9 @@ class ForcingScheme:
         """Called once per step after the shared boxes and the covered nodes (``solid``, an
         ``ibmflow.forcing.solid.SolidRuns``) are computed."""
 
+    def before_stage(self, fields) -> None:
+        """Called before each RK stage predicts, with the velocity at the stage's start."""
+
     def begin_stage(self, stage: int, adt: float) -> None:
         """Called before ``apply`` in each RK stage (0, 1, 2) with its alpha * dt."""
 

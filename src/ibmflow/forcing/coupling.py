@@ -234,10 +234,15 @@ class ParticleCoupling:
         sm = self._stage_motion()
         return bodies.member_velocities(self.bodies, sm.V, sm.W)
 
+    def prepare_stage(self, fields, stage: int) -> None:
+        """Before RK stage ``stage`` predicts: the stage's geometry, and the velocity ``fields``
+        at its start for a scheme that integrates from there (volume fraction)."""
+        self._stage_geometry(stage)
+        self.scheme.before_stage(fields)
+
     def force(self, fields, stage: int, adt: float) -> None:
         """The scheme's forcing of RK stage ``stage`` on ``fields`` (ghosts filled after it); its
         impulse on the particles is summed over the step."""
-        self._stage_geometry(stage)
         self.scheme.begin_stage(stage, adt)
         if self.implicit_motion:
             self._stage_time += adt

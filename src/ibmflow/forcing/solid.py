@@ -12,13 +12,11 @@ particle's box of B^3 nodes (``geometry.box_origins``), so every sum over them i
 
 from __future__ import annotations
 
-import math
-
 import numba as nb
 import numpy as np
 from numba import prange
 
-from ibmflow.forcing.geometry import node_offset, rigid_velocity, wrap_index
+from ibmflow.forcing.geometry import node_offset, wrap_index
 from ibmflow.prefetch import AHEAD, prefetch
 from ibmflow.workspace import Workspace
 
@@ -307,68 +305,3 @@ def inside_momentum(u, v, w, shape, position, origin, spacing, rstart, runs, fra
         for d in range(3):
             out_lin[p, d] = lin[d]
             out_ang[p, d] = ang[d]
-
-
-@nb.njit(**_JIT)
-def open_rates(frac, ratio, out):
-    """out = (1 - alpha)^ratio - 1 per node (-1 where solid, 0 where open), as expm1 of
-    ratio log(1 - alpha)."""
-    for n in prange(frac.shape[0]):
-        a = frac[n]
-        out[n] = -1.0 if a == 1.0 else (0.0 if a == 0.0 else math.expm1(ratio * math.log1p(-a)))
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _expm1_times(e, n):
-    """expm1(n x) from e = expm1(x), by E(a + b) = E(a) + E(b) + E(a) E(b) (binary powers; the
-    relative precision of expm1 kept for small x)."""
-    out = 0.0
-    base = e
-    while n > 0:
-        if n & 1:
-            out = out + base + out * base
-        base = base * (base + 2.0)
-        n >>= 1
-    return out
-
-
-@nb.njit(**_JIT)
-def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spacing, rstart, runs,
-               rate, power, dV, force, torque):
-    """U <- U + beta (u_s - U) on the covered nodes of ``members``, beta = 1 - (1 - alpha)^ratio
-    (seed eq. 68 at a fixed relaxation rate), with (1 - alpha)^ratio = 1 + expm1(power x) from
-    ``rate`` = expm1(x) per node; writes sum beta (u_s - U) dV and its moment (per unit density,
-    times dt). Along a run u_s = a + b rz (seed eq. 60)."""
-    hz = spacing[2]
-    for m in prange(members.shape[0]):
-        p = members[m]
-        fs = np.zeros(3)
-        ts = np.zeros(3)
-        for c in range(3):
-            f = u if c == 0 else (v if c == 1 else w)
-            end = rstart[3 * p + c + 1]
-            for q in range(rstart[3 * p + c], end):
-                _prefetch_run(f, rate, runs, q, end, shape)
-                run = runs[q]
-                rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
-                a0 = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
-                b0 = omega[p, 1] if c == 0 else (-omega[p, 0] if c == 1 else 0.0)
-                b = _first(run, shape)
-                n0 = run[NODE]
-                s0 = 0.0
-                s1 = 0.0
-                for t in range(run[LEN]):
-                    e = rate[n0 + t]
-                    if e == 0.0:
-                        continue
-                    beta = 1.0 if e == -1.0 else -_expm1_times(e, power)
-                    rz = rz0 + t * hz
-                    df = beta * (a0 + b0 * rz - f[b + t])
-                    f[b + t] += df
-                    s0 += df
-                    s1 += rz * df
-                fs[c] += s0 * dV
-                _moment(ts, c, rx, ry, s0 * dV, s1 * dV)
-        for d in range(3):
-            force[p, d] = fs[d]
-            torque[p, d] = ts[d]

@@ -15,6 +15,11 @@ exactly when a dt = tau. The default tau = h^2 / 24 nu puts a fixed sphere's Sto
 cubic array within 0.5 % of Zick & Homsy (1982) at 16 cells per diameter (2.7 % at 8), and the
 drag then moves by 0.23 % from the explicit limit to a quarter of it. Fully solid nodes
 (alpha = 1) take the rigid velocity in every stage at any dt.
+
+Relaxed after the stage's increment, a partly solid node's steady slip still depends on dt
+(R a dt e^-x / (1 - e^-x), x = lambda a dt): the observed order of a settling sphere was 0.64.
+By default the relaxation and the increment are integrated together, the exponential Euler step
+of ibmflow.forcing.relaxation, whose steady slip does not contain dt.
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ from pydantic import Field
 
 from ibmflow.config.base import Time
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.solid import flat, open_rates, relax_runs
+from ibmflow.forcing.relaxation import gather_runs, open_rates, relax_runs
+from ibmflow.forcing.solid import flat
 from ibmflow.fluid.timestepper import RK3_STAGE_UNITS
 from ibmflow.workspace import Workspace
 
@@ -43,6 +49,10 @@ class VolumeFraction(ForcingScheme):
         relaxation_time: Annotated[Time, Field(gt=0)] | Literal["auto"] = Field(
             "auto", description="tau of the fixed-rate relaxation of partly solid nodes: the "
                                 "slip is multiplied by (1 - alpha)^(dt / tau) (auto: h^2 / 24 nu)")
+        relaxation_update: Literal["exponential", "split"] = Field(
+            "exponential", description="exponential: the relaxation and the stage's increment "
+            "integrated together (exponential Euler), the steady slip independent of dt; split: "
+            "relaxed after the increment (first order in dt; docs/forcing.md)")
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
@@ -54,7 +64,14 @@ class VolumeFraction(ForcingScheme):
     def update_geometry(self, state, origin, solid, B) -> None:
         self.solid = solid
         self._rate = self.work.take("rate", solid.nodes)
+        self._before = self.work.take("before", solid.nodes)
         self._unit = None
+
+    def before_stage(self, fields) -> None:
+        if self.params.relaxation_update == "exponential":
+            views, shape = flat(fields)
+            sr = self.solid
+            gather_runs(*views, shape, (len(sr.rstart) - 1) // 3, sr.rstart, sr.runs, self._before)
 
     def begin_stage(self, stage: int, adt: float) -> None:
         """(1 - alpha)^(adt / tau) per node from one expm1 per node and step: the RK3 stages are
@@ -76,10 +93,10 @@ class VolumeFraction(ForcingScheme):
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         args = (state.velocity, state.angular_velocity, state.position, sr.origin,
-                np.array(g.spacing), sr.rstart, sr.runs, self._rate, self._power,
-                g.cell_volume, fp, tp)
+                np.array(g.spacing), sr.rstart, sr.runs, self._rate, self._power, self._before,
+                self.params.relaxation_update == "exponential", g.cell_volume, fp, tp)
         views, shape = flat(fields)
-        for members in groups:  # beta = 1 - (1 - alpha)^(adt / tau) per node
+        for members in groups:  # e^-x = (1 - alpha)^(adt / tau) per node
             relax_runs(*views, shape, members, *args)
             force[members] = fp[members]
             torque[members] = tp[members]

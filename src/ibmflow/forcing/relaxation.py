@@ -1,0 +1,114 @@
+"""The volume-fraction relaxation of partly solid nodes at a fixed rate (ibmflow.forcing
+.volume_fraction): U -> u_s at the rate lambda = -ln(1 - alpha) / tau per node.
+
+Two updates of a stage of length a dt, x = lambda a dt, u* the stage's projected velocity and
+u_0 the velocity before the stage, both taken on the slip s = U - u_s:
+- ``split`` relaxes after the stage's increment, s = e^-x s*. Its steady slip, R a dt e^-x / (1 -
+  e^-x) for a stage increment R a dt, depends on dt (first order, and past tau the node turns
+  solid).
+- ``exponential`` integrates the relaxation and the stage's increment, held constant over the
+  stage, together: s = e^-x s_0 + phi_1(x) (s* - s_0), phi_1(x) = (1 - e^-x) / x, the exponential
+  Euler step (Cox & Matthews 2002, JCP 176, 430, ETD1). Its steady slip is R / lambda at any dt.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numba import prange
+
+from ibmflow.forcing.geometry import rigid_velocity
+from ibmflow.forcing.solid import LEN, NODE, _first, _moment, _prefetch_run, run_offsets
+
+_JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
+
+
+@nb.njit(**_JIT)
+def open_rates(frac, ratio, out):
+    """out = (1 - alpha)^ratio - 1 per node (-1 where solid, 0 where open), as expm1 of
+    ratio log(1 - alpha)."""
+    for n in prange(frac.shape[0]):
+        a = frac[n]
+        out[n] = -1.0 if a == 1.0 else (0.0 if a == 0.0 else math.expm1(ratio * math.log1p(-a)))
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _expm1_times(e, n):
+    """expm1(n x) from e = expm1(x), by E(a + b) = E(a) + E(b) + E(a) E(b) (binary powers; the
+    relative precision of expm1 kept for small x)."""
+    out = 0.0
+    base = e
+    while n > 0:
+        if n & 1:
+            out = out + base + out * base
+        base = base * (base + 2.0)
+        n >>= 1
+    return out
+
+
+@nb.njit(**_JIT)
+def gather_runs(u, v, w, shape, count, rstart, runs, out):
+    """out[node] = the field's value at every covered node of particles 0 .. count - 1."""
+    for p in prange(count):
+        for c in range(3):
+            f = u if c == 0 else (v if c == 1 else w)
+            for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
+                run = runs[q]
+                b = _first(run, shape)
+                n0 = run[NODE]
+                for t in range(run[LEN]):
+                    out[n0 + t] = f[b + t]
+
+
+@nb.njit(**_JIT)
+def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spacing, rstart, runs,
+               rate, power, before, exponential, dV, force, torque):
+    """U <- u_s + e^-x (U - u_s) (``split``) or the exponential Euler step from ``before``, the
+    velocity at the stage's start (module doc), on the covered nodes of ``members``, with e^-x =
+    1 + expm1(power y) from ``rate`` = expm1(y) per node; writes sum dU dV and its moment (per
+    unit density, times dt). Along a run u_s = a + b rz (seed eq. 60)."""
+    hz = spacing[2]
+    for m in prange(members.shape[0]):
+        p = members[m]
+        fs = np.zeros(3)
+        ts = np.zeros(3)
+        for c in range(3):
+            f = u if c == 0 else (v if c == 1 else w)
+            end = rstart[3 * p + c + 1]
+            for q in range(rstart[3 * p + c], end):
+                _prefetch_run(f, rate, runs, q, end, shape)
+                run = runs[q]
+                rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
+                a0 = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
+                b0 = omega[p, 1] if c == 0 else (-omega[p, 0] if c == 1 else 0.0)
+                b = _first(run, shape)
+                n0 = run[NODE]
+                s0 = 0.0
+                s1 = 0.0
+                for t in range(run[LEN]):
+                    e = rate[n0 + t]
+                    if e == 0.0:
+                        continue
+                    rz = rz0 + t * hz
+                    us = a0 + b0 * rz
+                    if e == -1.0:
+                        df = us - f[b + t]
+                    else:
+                        beta = -_expm1_times(e, power)  # 1 - e^-x
+                        if exponential:
+                            u0 = before[n0 + t]
+                            phi1 = beta / (-power * math.log1p(e))
+                            df = us + (1.0 - beta) * (u0 - us) + phi1 * (f[b + t] - u0) \
+                                - f[b + t]
+                        else:
+                            df = beta * (us - f[b + t])
+                    f[b + t] += df
+                    s0 += df
+                    s1 += rz * df
+                fs[c] += s0 * dV
+                _moment(ts, c, rx, ry, s0 * dV, s1 * dV)
+        for d in range(3):
+            force[p, d] = fs[d]
+            torque[p, d] = ts[d]
