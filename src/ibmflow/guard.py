@@ -96,7 +96,7 @@ class StabilityGuard:
         sim.last_cfl = cfl
         threshold = self.config.divergence
         if threshold == "auto":
-            # forcing after the projection (volume fraction, seed eq. 68) leaves the interface
+            # forcing after the projection (seed eq. 68) leaves the interface
             # cells non-solenoidal by design: the automatic threshold does not apply there
             post = sim.forcing is not None and sim.forcing.scheme.stage == "post_projection"
             threshold = None if post else 1e-6 * rate

@@ -1,10 +1,11 @@
 """One time step of a particle-laden scene, in the order it takes (docs/solver.md, README
 "Architecture").
 
-The fluid's stages (three low-storage RK3 ones, or one IMEX Euler stage; ``FluidSolver``) each predict, solve the implicit part of
-the viscous term where the scene has one, and project; the forcing scheme acts on the predicted
-velocity (direct forcing, ghost cell) or on the projected one (volume fraction). The impulses of
-the step then give the hydrodynamic force and torque, and the particles move: by Newton–Euler in
+The fluid's stages (three low-storage RK3 ones, or one IMEX Euler stage; ``FluidSolver``) each
+predict, solve the implicit part of the viscous term where the scene has one, and project; the
+forcing scheme acts on the predicted velocity (every scheme by default) or on the projected one
+(volume fraction's ``relaxation_stage: projected``, the seed's eq. 68). The impulses of the step
+then give the hydrodynamic force and torque, and the particles move: by Newton–Euler in
 the coupling, or by the DEM's sub-steps with their contacts.
 """
 
@@ -48,8 +49,8 @@ def _stages(fluid, coupling, dt: float) -> None:
         adt = fluid.predict(stage, dt)  # advection, explicit diffusion, driving
         fluid.implicit_viscous()  # Crank–Nicolson or backward Euler only
         if before:
-            coupling.force(fluid.predicted, stage, adt)  # direct forcing, ghost cell
+            coupling.force(fluid.predicted, stage, adt)
         fluid.project(adt)
         if after:
-            coupling.force(fluid.velocity, stage, adt)  # volume fraction
+            coupling.force(fluid.velocity, stage, adt)  # seed eq. 68
     fluid.end_step(dt)

@@ -1,9 +1,9 @@
 """What every immersed-boundary scheme provides, and the coupling shared by all of them.
 
 A scheme forces the fluid inside a Runge–Kutta stage, either on the predicted velocity before the
-projection (``stage = "pre_projection"``: direct forcing, ghost cell) or after it
-(``"post_projection"``: the volume-fraction method, seed eq. 68). It reports the force and torque
-it put into the fluid, rho_f * sum f dV and rho_f * sum r x f dV, per particle.
+projection (``stage = "pre_projection"``: every scheme by default) or after it
+(``"post_projection"``: the volume-fraction method as in seed eq. 68). It reports the force and
+torque it put into the fluid, rho_f * sum f dV and rho_f * sum r x f dV, per particle.
 
 The hydrodynamic impulse on a particle over a step is then, for every scheme,
     J = rho_f [ int_Vp(n+1) u dV - int_Vp(n) u dV ] - rho_f sum_stages sum f dV dt_stage

@@ -1,10 +1,11 @@
 """Volume-fraction immersed boundary (Kajishima et al. 2001; the seed's method, eqs. 59–71).
 
-Each node carries the solid volume fraction alpha of its control volume; after the projection the
-composite velocity is relaxed to U = (1 - alpha) u_f + alpha u_s (59), u_s = u_p + omega x r (60),
-i.e. the forcing f = alpha (u_s - U_hat) / dt (63) is added after the projection (68). The particle
-moves by the volume integral of that forcing (70)–(71) plus the change of the fluid momentum in its
-volume (see ibmflow.forcing.base). No interpolation kernel is needed.
+Each node carries the solid volume fraction alpha of its control volume; the composite velocity
+is relaxed to U = (1 - alpha) u_f + alpha u_s (59), u_s = u_p + omega x r (60), i.e. the forcing
+f = alpha (u_s - U_hat) / dt (63), added after the projection in eq. 68 and before it here by
+default (below). The particle moves by the volume integral of that forcing (70)–(71) plus the
+change of the fluid momentum in its volume (see ibmflow.forcing.base). No interpolation kernel
+is needed.
 
 Applied as written in every Runge–Kutta stage, the relaxation compounds: a node of fraction alpha
 keeps (1 - alpha)^m of its slip after m stages, so the smaller dt, the more of each partly solid
@@ -19,7 +20,13 @@ drag then moves by 0.23 % from the explicit limit to a quarter of it. Fully soli
 Relaxed after the stage's increment, a partly solid node's steady slip still depends on dt
 (R a dt e^-x / (1 - e^-x), x = lambda a dt): the observed order of a settling sphere was 0.64.
 By default the relaxation and the increment are integrated together, the exponential Euler step
-of ibmflow.forcing.relaxation, whose steady slip does not contain dt.
+of ibmflow.forcing.relaxation, whose steady slip does not contain dt. Relaxed after the
+projection, the next stage's projection removes the relaxation's divergence, an increment that
+does not scale with dt, and the steady state moves with dt again (a sheared suspension's mu_r by
+1.6 % from the limit to a quarter of it). By default the predicted velocity is relaxed and then
+projected, with the last pressure in the predictor (Uhlmann 2005): the pressure takes up the
+relaxation's divergence, the field stays solenoidal, and the steady answers no longer depend on
+dt (the same mu_r within 0.03 %; a cubic array's drag to six digits).
 """
 
 from __future__ import annotations
@@ -53,6 +60,15 @@ class VolumeFraction(ForcingScheme):
             "exponential", description="exponential: the relaxation and the stage's increment "
             "integrated together (exponential Euler), the steady slip independent of dt; split: "
             "relaxed after the increment (first order in dt; docs/forcing.md)")
+        relaxation_stage: Literal["predicted", "projected"] = Field(
+            "predicted", description="predicted: relax the predicted velocity, then project "
+            "(the pressure carries the relaxation's divergence; steady answers independent of "
+            "dt); projected: relax after the projection, as seed eq. 68 (docs/forcing.md)")
+
+    def __init__(self, params, grid, rho_f: float):
+        super().__init__(params, grid, rho_f)
+        if params.relaxation_stage == "predicted":
+            self.stage = "pre_projection"
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
