@@ -47,8 +47,8 @@ from ibmflow.workspace import Workspace
 class VolumeFraction(ForcingScheme):
     stage = "post_projection"
     margin = 2
-    # the stages' midpoints cut its first-order dt error by a third only (its relaxation of
-    # partly solid nodes is first order itself) at +20 % of the step: kept at the start
+    # at the step's start a settling sphere converges at second order (docs/forcing.md); the
+    # stages' midpoints would cost +20 % of the step
     default_stage_positions = "start"
 
     class Params(CouplingParams):
