@@ -37,7 +37,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "duct_lift.yaml"
 
 
 def run(kind: str, zh: float, cells, end: float, threads: int, length: float | None,
-        frame: str = "lab") -> dict:
+        frame: str = "lab", sets=()) -> dict:
     base = load_scene(EXAMPLE)
     lengths = list(base.domain.lengths)
     if length is not None:
@@ -55,7 +55,7 @@ def run(kind: str, zh: float, cells, end: float, threads: int, length: float | N
         f"driving.value={bulk}", f"initial.bulk_velocity={bulk}",
         f"particles.groups.0.items.0.position=[{x},{y},{side / 2 * (1 + zh)}]",
         f"particles.groups.0.items.0.velocity=[{u - U},0,0]",
-        f"particles.groups.0.items.0.angular_velocity=[0,{om},0]"])
+        f"particles.groups.0.items.0.angular_velocity=[0,{om},0]", *sets])
     t0 = time.perf_counter()
     sim = Simulation(scene, threads)
     ref = sim.run()["diagnostics"]["reference"]
@@ -85,17 +85,20 @@ def main() -> None:
     ap.add_argument("--frame", choices=("lab", "particle"), default="lab",
                     help="grid frame: at rest with the walls, or moving with the local flow")
     ap.add_argument("--json", default=None, help="also write the rows here")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scene override after the script's own (repeatable), e.g. time.cfl=0.45")
     a = ap.parse_args()
     cells = [int(c) for c in a.cells.split(",")]
     rows = []
     print(f"grid {cells}, periodic length {a.length or 8:g} d, end {a.end:g} s, {a.threads} threads, "
-          f"{a.frame} frame; f_L windowed over the second half")
+          f"{a.frame} frame; f_L windowed over the second half"
+          + (f"; set {', '.join(a.set)}" if a.set else ""))
     print(f"{'scheme':16s} {'z/h':>5s} {'f_L':>9s} {'std':>8s} {'drift':>9s} {'u_p/u_max':>9s} "
           f"{'s':>7s}")
     for kind in a.schemes.split(","):
         zs, fs = [], []
         for zh in (float(z) for z in a.positions.split(",")):
-            r = run(kind, zh, cells, a.end, a.threads, a.length, a.frame)
+            r = run(kind, zh, cells, a.end, a.threads, a.length, a.frame, a.set)
             rows.append(r)
             zs.append(zh)
             fs.append(r["f_L"])
