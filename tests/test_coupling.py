@@ -181,8 +181,9 @@ def test_settling_velocity_order_in_dt(kind):
     """At 8 cells per diameter (the example): error against the run at dt/4 below 1 % at the
     default CFL, and observed order >= 1 over dt, dt/2, dt/4 unless the differences are already
     at round-off of the windowed mean (1e-4). Measured at CFL 0.5 / 0.25 / 0.125, 32x32x96.
-    Volume fraction (exponential update): 1.23205 / 1.23084 / 1.23029, order 1.12 (split:
-    1.22562 / 1.22735 / 1.22846, order 0.64). Ghost cell: 1.21618 / 1.21558 / 1.21529, order
+    Volume fraction (relaxed before the projection, stage midpoints): 1.229889 / 1.229828 /
+    1.229805, differences below the floor (relaxed after it: 1.22562 / 1.22735 / 1.22846,
+    order 0.64). Ghost cell: 1.21618 / 1.21558 / 1.21529, order
     1.07. Direct forcing, the sphere at each stage's middle: 1.20303 / 1.20226 / 1.20214, order
     2.65 (at the step's start: 1.20142 / 1.20168 / 1.20188, order 0.35)."""
     v = [_settling(kind, c, (32, 32, 96), 7.0, 5.0) for c in (0.5, 0.25, 0.125)]

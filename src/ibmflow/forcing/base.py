@@ -40,8 +40,8 @@ class CouplingParams(Model):
                           "(at the middle of the stage, x_n + c dt u_n, a second-order "
                           "quadrature of the forcing in time) or start (at the step's start "
                           "in every stage, first order in the particle's speed across the "
-                          "grid); unset: midpoint for direct forcing with explicit diffusion, "
-                          "start otherwise (docs/forcing.md, 'Answers "
+                          "grid); unset: midpoint for direct forcing and volume fraction with "
+                          "explicit diffusion, start otherwise (docs/forcing.md, 'Answers "
                           "converged in dt', item 5)")
 
 

@@ -47,9 +47,6 @@ from ibmflow.workspace import Workspace
 class VolumeFraction(ForcingScheme):
     stage = "post_projection"
     margin = 2
-    # at the step's start a settling sphere converges at second order (docs/forcing.md); the
-    # stages' midpoints would cost +20 % of the step
-    default_stage_positions = "start"
 
     class Params(CouplingParams):
         kind: Literal["volume_fraction"] = "volume_fraction"
