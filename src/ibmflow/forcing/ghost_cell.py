@@ -24,7 +24,7 @@ from pydantic import Field
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.geometry import add_moment, node_offset, rigid_velocity, wrap_index
 from ibmflow.forcing.solid import (GI, GJ, GK, LEN, RI, RJ, RK, _first, _moment, _prefetch_run,
-                                   flat, run_offsets)
+                                   flat, run_rigid)
 from ibmflow.prefetch import AHEAD, prefetch
 from ibmflow.workspace import Workspace
 
@@ -225,9 +225,8 @@ def impose(u, v, w, shape, members, velocity, omega, position, origin, spacing, 
                 if lo == hi:
                     continue
                 run = runs[q]
-                rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
-                a0 = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
-                b0 = omega[p, 1] if c == 0 else (-omega[p, 0] if c == 1 else 0.0)
+                rx, ry, rz0, a0, b0 = run_rigid(p, c, run, origin, position, spacing, velocity,
+                                                omega)
                 b = _first(run, shape)
                 s0 = 0.0
                 s1 = 0.0

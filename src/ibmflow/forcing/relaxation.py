@@ -19,8 +19,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from ibmflow.forcing.geometry import rigid_velocity
-from ibmflow.forcing.solid import LEN, NODE, _first, _moment, _prefetch_run, run_offsets
+from ibmflow.forcing.solid import LEN, NODE, _first, _moment, _prefetch_run, run_rigid
 
 _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
@@ -80,9 +79,8 @@ def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spaci
             for q in range(rstart[3 * p + c], end):
                 _prefetch_run(f, rate, runs, q, end, shape)
                 run = runs[q]
-                rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
-                a0 = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
-                b0 = omega[p, 1] if c == 0 else (-omega[p, 0] if c == 1 else 0.0)
+                rx, ry, rz0, a0, b0 = run_rigid(p, c, run, origin, position, spacing, velocity,
+                                                omega)
                 b = _first(run, shape)
                 n0 = run[NODE]
                 s0 = 0.0

@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from ibmflow.forcing.geometry import node_offset, wrap_index
+from ibmflow.forcing.geometry import node_offset, rigid_velocity, wrap_index
 from ibmflow.prefetch import AHEAD, prefetch
 from ibmflow.workspace import Workspace
 
@@ -235,6 +235,16 @@ def run_offsets(p, c, run, origin, position, spacing):
     ry = (origin[p, c, 1] + run[RJ] + node_offset(c, 1)) * spacing[1] - position[p, 1]
     rz = (origin[p, c, 2] + run[RK] + node_offset(c, 2)) * spacing[2] - position[p, 2]
     return rx, ry, rz
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def run_rigid(p, c, run, origin, position, spacing, velocity, omega):
+    """rx, ry, rz0 of ``run_offsets`` and a, b of the rigid velocity along the run, u_s = a + b rz
+    (seed eq. 60)."""
+    rx, ry, rz0 = run_offsets(p, c, run, origin, position, spacing)
+    a = rigid_velocity(c, p, velocity, omega, rx, ry, 0.0)
+    b = omega[p, 1] if c == 0 else (-omega[p, 0] if c == 1 else 0.0)
+    return rx, ry, rz0, a, b
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
