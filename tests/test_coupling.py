@@ -136,15 +136,16 @@ def test_seed_lift_signs_at_5_cells_per_diameter(kind):
 @pytest.mark.slow
 def test_seed_equilibrium_position():
     """Seed ch. 5, Re = 20, d = 1.25 um, 10 cells per diameter, periodic length 8 d, window
-    t = 3.5-7 us: the lift points to the wall at z/h = 0.6 and to the centre at 0.7; z_eq/h,
+    t = 3.5-7 us: the lift points to the wall at z/h = 0.55 and to the centre at 0.65; z_eq/h,
     interpolated between them, is within 0.05 of the seed's 0.58 in every scheme, and the
-    schemes agree within 0.03 (the issue's tolerances). About 20 minutes on 2 cores."""
+    schemes agree within 0.03 (the issue's tolerances). The bracket holds every scheme's root
+    (0.597-0.613 from z/h = 0.5, 0.6, 0.7, docs/forcing.md). About 20 minutes on 2 cores."""
     from ibmflow.fluid.analytic import square_duct_line
 
     zeq = {}
     for kind in SCHEMES:
         f = []
-        for zh in (0.6, 0.7):
+        for zh in (0.55, 0.65):
             u, om = square_duct_line(zh, 10e-6, 2.09626 * 0.957904)
             scene = load_scene(EXAMPLES / "duct_lift.yaml", [
                 f"forcing.kind={kind}", f"particles.groups.0.items.0.position=[5e-6,5e-6,{5e-6 * (1 + zh)}]",
@@ -152,7 +153,7 @@ def test_seed_equilibrium_position():
                 f"particles.groups.0.items.0.angular_velocity=[0,{om},0]"])
             f.append(Simulation(scene, 2).run()["diagnostics"]["reference"]["f_L_z"])
         assert f[0] > 0 > f[1], (kind, f)
-        zeq[kind] = 0.6 + 0.1 * f[0] / (f[0] - f[1])
+        zeq[kind] = 0.55 + 0.1 * f[0] / (f[0] - f[1])
         assert abs(zeq[kind] - 0.58) < 0.05, zeq
     assert max(zeq.values()) - min(zeq.values()) < 0.03, zeq
 
