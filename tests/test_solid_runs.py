@@ -153,13 +153,13 @@ def test_inside_momentum_and_relaxation_match_the_dense_sums(case):
     # relaxation U <- U + beta (u_s - U), beta = 1 - (1 - alpha)^ratio, and its impulse
     # (the exponent as the fifth power of a unit rate, as in the last RK3 stage)
     ratio = 0.37
-    rates = np.empty(sr.nodes)
-    relaxation.open_rates(sr.frac, ratio / 5, rates)
+    rates, logs = np.empty(sr.nodes), np.empty(sr.nodes)
+    relaxation.open_rates(sr.frac, ratio / 5, rates, logs)
     before = [f.copy() for f in fields]
     force, torque = np.zeros((1, 3)), np.zeros((1, 3))
     relaxation.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity,
-                          st.position, origin, h, sr.rstart, sr.runs, rates, 5, rates, False, dV,
-                          force, torque)
+                          st.position, origin, h, sr.rstart, sr.runs, rates, logs, 5,
+                          relaxation.SPLIT, np.empty(0), *views, dV, force, torque)
     want_f, want_t = np.zeros(3), np.zeros(3)
     for c in range(3):
         R = rel(c)
@@ -180,14 +180,21 @@ def test_inside_momentum_and_relaxation_match_the_dense_sums(case):
 
     # the exponential Euler step from the stage's start u0 (ibmflow.forcing.relaxation):
     # U = u_s + e^-x (u0 - u_s) + phi_1(x) (u* - u0), x = -ratio ln(1 - alpha), gathered per node
+    # with u0 gathered per node, and read from the start's fields in place: the same values
     start = tuple(rng.standard_normal(shape) for _ in range(3))
     u0 = np.empty(sr.nodes)
-    relaxation.gather_runs(*solid.flat(start)[0], sh, 1, sr.rstart, sr.runs, u0)
-    for f, b in zip(fields, before):
-        f[...] = b
-    relaxation.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity,
-                          st.position, origin, h, sr.rstart, sr.runs, rates, 5, u0, True, dV,
-                          force, torque)
+    start_views = solid.flat(start)[0]
+    relaxation.gather_runs(*start_views, sh, 1, sr.rstart, sr.runs, u0)
+    results = []
+    for mode in (relaxation.FROM_GATHERED, relaxation.FROM_FIELDS):
+        for f, b in zip(fields, before):
+            f[...] = b
+        relaxation.relax_runs(*views, sh, np.array([0]), st.velocity, st.angular_velocity,
+                              st.position, origin, h, sr.rstart, sr.runs, rates, logs, 5, mode,
+                              u0, *start_views, dV, force, torque)
+        results.append(([f.copy() for f in fields], force.copy(), torque.copy()))
+    for a, b in zip(results[0][0] + list(results[0][1:]), results[1][0] + list(results[1][1:])):
+        assert np.array_equal(a, b)
     for c in range(3):
         us = (st.velocity[0] + np.cross(st.angular_velocity[0], np.stack(rel(c), -1)))[..., c]
         interior = (alpha[c] > 0) & (alpha[c] < 1)

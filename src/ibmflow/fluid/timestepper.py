@@ -77,6 +77,7 @@ class FluidSolver:
         z = grid.zeros
         self.u, self.v, self.w = z(), z(), z()
         self.phi = np.zeros(grid.cells)  # kinematic pressure of the last stage, no ghosts
+        self._phi_owned = True
         self._star = (z(), z(), z())
         self._hold = (z(), z(), z())
         self._rhs = np.zeros(grid.cells)
@@ -196,7 +197,11 @@ class FluidSolver:
             self._shift_sum += shift[comp]
         ops.project(us, vs, ws, dphi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
                     shift[0], shift[1], shift[2], self.u, self.v, self.w)
-        self.phi = self.phi + dphi if self._incremental else dphi
+        if self._incremental and self._phi_owned:  # in place, no fresh 8 B per cell
+            np.add(self.phi, dphi, out=self.phi)
+        else:  # dphi may be the solver's buffer: phi owns its array again from the next sum
+            self.phi = self.phi + dphi if self._incremental else dphi
+            self._phi_owned = self._incremental
         g.fill_velocity(self.velocity)
 
     def damp_start(self) -> None:
@@ -226,6 +231,7 @@ class FluidSolver:
                                  f"grid needs {arr.shape}")
             arr[...] = d[key]
         self.phi = np.array(d["phi"], dtype=np.float64)
+        self._phi_owned = True
         self.mean_pressure_gradient = float(d["mean_pressure_gradient"])
         self.damped_steps = int(d.get("damped_steps", 0))
 

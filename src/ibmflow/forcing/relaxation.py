@@ -25,12 +25,22 @@ _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
 
 @nb.njit(**_JIT)
-def open_rates(frac, ratio, out):
+def open_rates(frac, ratio, out, logs):
     """out = (1 - alpha)^ratio - 1 per node (-1 where solid, 0 where open), as expm1 of
-    ratio log(1 - alpha)."""
+    y = ratio log(1 - alpha); y itself into ``logs`` unless it is empty (the exponential step's
+    phi_1 takes it without a second logarithm)."""
+    keep = logs.shape[0] > 0
     for n in prange(frac.shape[0]):
         a = frac[n]
-        out[n] = -1.0 if a == 1.0 else (0.0 if a == 0.0 else math.expm1(ratio * math.log1p(-a)))
+        if a == 1.0:
+            out[n] = -1.0
+        elif a == 0.0:
+            out[n] = 0.0
+        else:
+            y = ratio * math.log1p(-a)
+            out[n] = math.expm1(y)
+            if keep:
+                logs[n] = y
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -61,13 +71,19 @@ def gather_runs(u, v, w, shape, count, rstart, runs, out):
                     out[n0 + t] = f[b + t]
 
 
+# how ``relax_runs`` updates: after the increment, or the exponential step from the velocity at
+# the stage's start, gathered per node or read from the start's own fields at the same index
+SPLIT, FROM_GATHERED, FROM_FIELDS = 0, 1, 2
+
+
 @nb.njit(**_JIT)
 def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spacing, rstart, runs,
-               rate, power, before, exponential, dV, force, torque):
-    """U <- u_s + e^-x (U - u_s) (``split``) or the exponential Euler step from ``before``, the
-    velocity at the stage's start (module doc), on the covered nodes of ``members``, with e^-x =
-    1 + expm1(power y) from ``rate`` = expm1(y) per node; writes sum dU dV and its moment (per
-    unit density, times dt). Along a run u_s = a + b rz (seed eq. 60)."""
+               rate, logs, power, mode, before, u0f, v0f, w0f, dV, force, torque):
+    """U <- u_s + e^-x (U - u_s) (``SPLIT``) or the exponential Euler step from the velocity at
+    the stage's start (module doc): ``before`` per node (``FROM_GATHERED``) or the fields u0f,
+    v0f, w0f, shaped as u, v, w (``FROM_FIELDS``), on the covered nodes of ``members``, with e^-x
+    = 1 + expm1(power y) from ``rate`` = expm1(y) and ``logs`` = y per node; writes sum dU dV
+    and its moment (per unit density, times dt). Along a run u_s = a + b rz (seed eq. 60)."""
     hz = spacing[2]
     for m in prange(members.shape[0]):
         p = members[m]
@@ -75,9 +91,12 @@ def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spaci
         ts = np.zeros(3)
         for c in range(3):
             f = u if c == 0 else (v if c == 1 else w)
+            f0 = u0f if c == 0 else (v0f if c == 1 else w0f)
             end = rstart[3 * p + c + 1]
             for q in range(rstart[3 * p + c], end):
                 _prefetch_run(f, rate, runs, q, end, shape)
+                if mode == FROM_FIELDS:
+                    _prefetch_run(f0, logs, runs, q, end, shape)
                 run = runs[q]
                 rx, ry, rz0, a0, b0 = run_rigid(p, c, run, origin, position, spacing, velocity,
                                                 omega)
@@ -95,13 +114,13 @@ def relax_runs(u, v, w, shape, members, velocity, omega, position, origin, spaci
                         df = us - f[b + t]
                     else:
                         beta = -_expm1_times(e, power)  # 1 - e^-x
-                        if exponential:
-                            u0 = before[n0 + t]
-                            phi1 = beta / (-power * math.log1p(e))
-                            df = us + (1.0 - beta) * (u0 - us) + phi1 * (f[b + t] - u0) \
-                                - f[b + t]
-                        else:
+                        if mode == SPLIT:
                             df = beta * (us - f[b + t])
+                        else:
+                            ua = before[n0 + t] if mode == FROM_GATHERED else f0[b + t]
+                            phi1 = beta / (-power * logs[n0 + t])
+                            df = us + (1.0 - beta) * (ua - us) + phi1 * (f[b + t] - ua) \
+                                - f[b + t]
                     f[b + t] += df
                     s0 += df
                     s1 += rz * df

@@ -38,7 +38,8 @@ from pydantic import Field
 
 from ibmflow.config.base import Time
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.relaxation import gather_runs, open_rates, relax_runs
+from ibmflow.forcing.relaxation import (FROM_FIELDS, FROM_GATHERED, SPLIT, gather_runs,
+                                       open_rates, relax_runs)
 from ibmflow.forcing.solid import flat
 from ibmflow.fluid.timestepper import RK3_STAGE_UNITS
 from ibmflow.workspace import Workspace
@@ -77,12 +78,21 @@ class VolumeFraction(ForcingScheme):
     def update_geometry(self, state, origin, solid, B) -> None:
         self.solid = solid
         self._rate = self.work.take("rate", solid.nodes)
-        self._before = self.work.take("before", solid.nodes)
+        p = self.params
+        self._mode = SPLIT if p.relaxation_update == "split" else (
+            FROM_FIELDS if p.relaxation_stage == "predicted" else FROM_GATHERED)
+        self._logs = self.work.take("logs", solid.nodes if self._mode != SPLIT else 0)
+        self._before = self.work.take("before", solid.nodes if self._mode == FROM_GATHERED
+                                      else 0)
         self._unit = None
 
     def before_stage(self, fields) -> None:
-        if self.params.relaxation_update == "exponential":
-            views, shape = flat(fields)
+        """The velocity at the stage's start, for the exponential step. Relaxed before the
+        projection, the forcing acts on the predicted velocity while the start's fields are
+        still intact, so they are read in place; after it, they are gathered first."""
+        views, shape = flat(fields)
+        self._start = views
+        if self._mode == FROM_GATHERED:
             sr = self.solid
             gather_runs(*views, shape, (len(sr.rstart) - 1) // 3, sr.rstart, sr.runs, self._before)
 
@@ -97,7 +107,7 @@ class VolumeFraction(ForcingScheme):
         # the step's first stage, or stages outside that split: this stage's own rate
         self._unit = adt / units if stage == 0 else None
         self._power = units if stage == 0 else 1
-        open_rates(self.solid.frac, (adt / self._power) / self.tau, self._rate)
+        open_rates(self.solid.frac, (adt / self._power) / self.tau, self._rate, self._logs)
 
     def apply(self, fields, state, adt, groups):
         g, sr = self.grid, self.solid
@@ -106,8 +116,8 @@ class VolumeFraction(ForcingScheme):
         torque = np.zeros((n, 3))
         fp, tp = np.zeros((n, 3)), np.zeros((n, 3))
         args = (state.velocity, state.angular_velocity, state.position, sr.origin,
-                np.array(g.spacing), sr.rstart, sr.runs, self._rate, self._power, self._before,
-                self.params.relaxation_update == "exponential", g.cell_volume, fp, tp)
+                np.array(g.spacing), sr.rstart, sr.runs, self._rate, self._logs, self._power,
+                self._mode, self._before, *self._start, g.cell_volume, fp, tp)
         views, shape = flat(fields)
         for members in groups:  # e^-x = (1 - alpha)^(adt / tau) per node
             relax_runs(*views, shape, members, *args)
