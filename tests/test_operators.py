@@ -20,7 +20,8 @@ def fields(rng, n, shape=SHAPE):
 
 def test_momentum_stage_compiled_equals_python(rng):
     u, v, w, du, dv, dw = fields(rng, 6)
-    args = (0.3, 0.4, 0.5, 0.01, 0.2, -0.1, 0.05, 0.1, 0.2, 0.3)
+    phi = rng.standard_normal(tuple(n - 2 for n in SHAPE))
+    args = (0.3, 0.4, 0.5, 0.01, 0.2, -0.1, 0.05, 0.1, 0.2, 0.3, phi, 0.0, True, True, True)
     outs = []
     for fn in (ops.momentum_stage, ops.momentum_stage.py_func):
         h = [a.copy() for a in (du, dv, dw)]
@@ -28,6 +29,23 @@ def test_momentum_stage_compiled_equals_python(rng):
         fn(u, v, w, *h, *s, *args)
         outs.append(np.concatenate([a.ravel() for a in (*h, *s)]))
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("periodic", [(True, True, True), (False, True, False), (False, False, False)])
+def test_momentum_stage_takes_the_pressure_gradient_as_project_does(rng, periodic):
+    """The predictor with the last pressure's gradient in its pass (incremental pressure) is the
+    predictor without it followed by ``project`` with no shift, to the bit, on every kind of
+    axis."""
+    u, v, w, du, dv, dw = fields(rng, 6)
+    phi = rng.standard_normal(tuple(n - 2 for n in SHAPE))
+    base = (0.3, 0.4, 0.5, 0.01, 0.2, -0.1, 0.05, 0.1, 0.2, 0.3, phi)
+    h1, s1 = [a.copy() for a in (du, dv, dw)], [np.zeros(SHAPE) for _ in range(3)]
+    ops.momentum_stage(u, v, w, *h1, *s1, *base, 0.0, *periodic)
+    ops.project(*s1, phi, 0.3, 0.4, 0.5, 0.7, *periodic, 0.0, 0.0, 0.0, *s1)
+    h2, s2 = [a.copy() for a in (du, dv, dw)], [np.zeros(SHAPE) for _ in range(3)]
+    ops.momentum_stage(u, v, w, *h2, *s2, *base, 0.7, *periodic)
+    for a, b in zip(h1 + s1, h2 + s2):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("periodic", [(True, True, True), (False, True, False), (False, False, False)])

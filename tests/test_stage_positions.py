@@ -80,6 +80,26 @@ def test_positions_are_restored_after_the_step(tmp_path):
                        atol=1e-12)
 
 
+@pytest.mark.parametrize("speed, staged", [(1.0, True), (1e-4, False)])
+def test_unset_positions_take_the_midpoints_only_where_a_particle_crosses_cells(tmp_path, speed,
+                                                                                staged):
+    """Unset, the midpoints are taken in a step where a particle crosses more than
+    MIDPOINT_CROSSING = 1e-3 cells (here 0.376 cells at U = 1; geometry in each of the 3 stages),
+    and the step's start otherwise (4e-5 cells at U = 1e-4; one geometry per step); set to
+    midpoint, every step takes them."""
+    text = BOX.replace("velocity: [1.0, 0, 0]", f"velocity: [{speed}, 0, 0]")
+    for positions, want in ((None, staged), ("midpoint", True)):
+        sets = ["time.end=0.3008"] + ([f"forcing.stage_positions={positions}"] if positions else [])
+        sim = Simulation(load_scene(_write(text, tmp_path), sets), 1)
+        cp = sim.model.coupling
+        calls = []
+        build = cp._geometry
+        cp._geometry = lambda *a, **k: (calls.append(1), build(*a, **k))[1]
+        sim.run()
+        # 4 steps; staged, the first also builds its start's geometry (the inside integral's)
+        assert len(calls) == (1 + 3 * 4 if want else 4), (positions, speed, len(calls))
+
+
 def _write(text, folder):
     path = folder / "swept_sphere.yaml"
     path.write_text(text)

@@ -18,13 +18,16 @@ _JIT = dict(cache=True, parallel=True, nogil=True, error_model="numpy")
 
 @nb.njit(**_JIT)
 def momentum_stage(u, v, w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
-                   nu_rk, gdt, zdt, cn, fx, fy, fz):
-    """One Runge–Kutta predictor: ``us = u + gdt*H + zdt*H_old + cn*L(u) + f``, then ``H_old = H``.
+                   nu_rk, gdt, zdt, cn, fx, fy, fz, phi, pc, px, py, pz):
+    """One Runge–Kutta predictor: ``us = u + gdt*H + zdt*H_old + cn*L(u) + f - pc grad(phi)``,
+    then ``H_old = H``.
 
     H is advection plus ``nu_rk`` times the Laplacian (nu_rk = nu for explicit diffusion, 0 for
     Crank–Nicolson, whose explicit half enters through ``cn`` = alpha dt nu / 2). ``f*`` is the
     driving acceleration already multiplied by alpha dt. ``du`` etc. hold H of the previous stage.
-    The inner loop runs over 1-D row views, which lets LLVM vectorise it.
+    ``pc`` > 0 subtracts the last pressure's gradient as ``project`` does (incremental pressure;
+    ``p*`` the periodic axes); pc = 0 leaves it out. The inner loop runs over 1-D row views,
+    which lets LLVM vectorise it.
     """
     nx = u.shape[0] - 2
     ny = u.shape[1] - 2
@@ -33,8 +36,14 @@ def momentum_stage(u, v, w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
     dyi2 = dyi * dyi
     dzi2 = dzi * dzi
     q = 0.25
+    grad = pc != 0.0
+    cx, cy, cz = pc * dxi, pc * dyi, pc * dzi
     for i in prange(1, nx + 1):
+        ip = i if i < nx else 0
+        gx = cx if (i < nx or px) else 0.0
         for j in range(1, ny + 1):
+            jp = j if j < ny else 0
+            gy = cy if (j < ny or py) else 0.0
             u0, uxp, uxm, uyp, uym = u[i, j], u[i + 1, j], u[i - 1, j], u[i, j + 1], u[i, j - 1]
             v0, vxp, vxm, vyp, vym = v[i, j], v[i + 1, j], v[i - 1, j], v[i, j + 1], v[i, j - 1]
             w0, wxp, wxm, wyp, wym = w[i, j], w[i + 1, j], w[i - 1, j], w[i, j + 1], w[i, j - 1]
@@ -85,6 +94,16 @@ def momentum_stage(u, v, w, du, dv, dw, us, vs, ws, dxi, dyi, dzi,
                      + nu_rk * lap)
                 ws_r[k] = wc + gdt * h + zdt * dw_r[k] + cn * lap + fz
                 dw_r[k] = h
+            if grad:  # the last pressure's gradient, in the order ``project`` takes it
+                p0, pxp, pyp = phi[i - 1, j - 1], phi[ip, j - 1], phi[i - 1, jp]
+                for k in range(1, nz + 1):
+                    pk = p0[k - 1]
+                    us_r[k] = us_r[k] - gx * (pxp[k - 1] - pk)
+                    vs_r[k] = vs_r[k] - gy * (pyp[k - 1] - pk)
+                for k in range(1, nz):
+                    ws_r[k] = ws_r[k] - cz * (p0[k] - p0[k - 1])
+                if pz:
+                    ws_r[nz] = ws_r[nz] - cz * (p0[0] - p0[nz - 1])
 
 
 @nb.njit(**_JIT)

@@ -152,25 +152,22 @@ class FluidSolver:
         # theta scheme per stage: (1 - theta) nu adt L u explicit, theta nu adt L u* implicit
         theta = 1.0 if self.damped_steps > 0 else self.theta
         self.stage_cn = 0.0 if explicit else theta * adt * self.nu
+        # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
+        # predicted velocity with the last pressure gradient applied (in the same pass), so the
+        # projection after it only adds the pressure increment, O(dt) smaller; without forcing
+        # the projection would remove that gradient again exactly. With Crank–Nicolson the
+        # gradient enters the implicit solve's right-hand side: applied after it, it would
+        # leave (nu adt / 2) L grad(phi) in the steady state
+        per = g.periodic
         ops.momentum_stage(self.u, self.v, self.w, *self._hold, us, vs, ws, dxi, dyi, dzi,
                            self.nu if explicit else 0.0, gam * dt, zet * dt,
                            0.0 if explicit else (1.0 - theta) * adt * self.nu,
-                           f[0], f[1], f[2])
+                           f[0], f[1], f[2], self.phi, adt if self._incremental else 0.0,
+                           per[0], per[1], per[2])
         if self.line_axes:
             galilean.correct(self.line_axes, g.spacing, self.velocity, self._star, self._hold,
                              gam * dt, self._means)
         g.fill_velocity(self._star)
-        if self._incremental:
-            # incremental pressure (Uhlmann 2005 eq. 9; Breugem 2012): the forcing sees the
-            # predicted velocity with the last pressure gradient applied, so the projection
-            # after it only adds the pressure increment, O(dt) smaller; without forcing the
-            # projection would remove that gradient again exactly. With Crank–Nicolson the
-            # gradient enters the implicit solve's right-hand side: applied after it, it
-            # would leave (nu adt / 2) L grad(phi) in the steady state
-            per = g.periodic
-            ops.project(us, vs, ws, self.phi, dxi, dyi, dzi, adt, per[0], per[1], per[2],
-                        0.0, 0.0, 0.0, us, vs, ws)
-            g.fill_velocity(self._star)
         return adt
 
     def implicit_viscous(self) -> None:

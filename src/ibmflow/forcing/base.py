@@ -41,8 +41,9 @@ class CouplingParams(Model):
                           "quadrature of the forcing in time) or start (at the step's start "
                           "in every stage, first order in the particle's speed across the "
                           "grid); unset: midpoint for direct forcing and volume fraction with "
-                          "explicit diffusion, start otherwise (docs/forcing.md, 'Answers "
-                          "converged in dt', item 5)")
+                          "explicit diffusion in steps where a particle crosses more than 1e-3 "
+                          "cells, start otherwise (docs/forcing.md, 'Answers converged in dt', "
+                          "item 5)")
 
 
 class ForcingScheme:

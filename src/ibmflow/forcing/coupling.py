@@ -89,6 +89,7 @@ class ParticleCoupling:
         self._dt_prev = 0.0
         self._v_start = self._w_start = None  # the velocities the step started from
         self.stage_times = stage_times(scheme, fluid)
+        self._auto_stages = getattr(scheme.params, "stage_positions", None) is None  # unset
         self._p_start = None  # the positions the step started from, while stages move them
         self._dt = 0.0
 
@@ -109,6 +110,8 @@ class ParticleCoupling:
         first step's inside-fluid integral needs it."""
         st = self.state
         staged = self.stage_times is not None and dt is not None and self.moving
+        if staged and self._auto_stages:
+            staged = crossing(st.velocity, dt, min(self.grid.spacing)) > MIDPOINT_CROSSING
         self._dt = dt if staged else 0.0
         if self.moving or self._grouped_at is None:  # fixed particles: geometry once
             if not staged or self._inside_prev is None:
@@ -372,6 +375,16 @@ class ParticleCoupling:
                              if "inside_lin" in d else None)
         self.scheme.load_state_dict({k[len("scheme_"):]: np.array(v) for k, v in d.items()
                                      if k.startswith("scheme_")})
+
+
+# Cells per step past which an unset ``stage_positions`` takes the midpoints: at the start, the
+# lift on a crossing sphere is off by about 1 % per 0.01 cells per step (docs/forcing.md)
+MIDPOINT_CROSSING = 1e-3
+
+
+def crossing(velocity: np.ndarray, dt: float, h: float) -> float:
+    """The most cells any particle moves in a step of dt."""
+    return float(np.sqrt(np.max(np.sum(velocity**2, axis=1), initial=0.0))) * dt / h
 
 
 def stage_times(scheme, fluid) -> list[float] | None:
