@@ -33,7 +33,7 @@ def test_three_far_neighbours_decide_as_six():
         assert _is_ghost(x, r, h) == six
 
 
-def _dense_targets(g, centre, radius, vel, omega, fields):
+def _dense_targets(g, centre, radius, vel, omega, fields, layers=1):
     """The imposed field of every component by the rules above, in numpy, periodic grid."""
     h = np.array(g.spacing)
     L = np.array(g.lengths)
@@ -50,7 +50,7 @@ def _dense_targets(g, centre, radius, vel, omega, fields):
         inside = d < radius
         ghost = np.zeros_like(inside)
         for a in range(3):
-            for sgn in (-1, 1):
+            for sgn in range(-layers, layers + 1):
                 Rn = R.copy()
                 Rn[..., a] += sgn * h[a]
                 ghost |= np.linalg.norm(Rn, axis=-1) >= radius
@@ -83,18 +83,20 @@ def _dense_targets(g, centre, radius, vel, omega, fields):
     return out
 
 
-@pytest.mark.parametrize("centre", [[0.51, 0.47, 0.503], [0.03, 0.5, 0.96]])
-def test_imposed_field_and_impulse_match_a_dense_evaluation(centre):
+@pytest.mark.parametrize("centre, layers", [([0.51, 0.47, 0.503], 1), ([0.03, 0.5, 0.96], 1),
+                                            ([0.51, 0.47, 0.503], 2), ([0.03, 0.5, 0.96], 3)])
+def test_imposed_field_and_impulse_match_a_dense_evaluation(centre, layers):
     """Every node's value after the imposition, at the domain's centre and across two periodic
     seams, within round-off (1e-12 of the field's scale); the impulse is the field's change
-    summed (the momentum given to the fluid) and its moment."""
+    summed (the momentum given to the fluid) and its moment. ``layers``: ghost nodes are the
+    nodes inside with a node outside within that many nodes along an axis."""
     g = Grid(cells=(20, 20, 20), lengths=(1.0, 1.0, 1.0), periodic=(True, True, True))
     radius = 0.2
     n = 1
     st = ParticleState(np.array([centre], float), np.array([[0.3, -0.2, 0.1]]),
                        np.array([[1.1, 0.4, -0.7]]), np.full(n, radius), np.full(n, 2.0),
                        np.zeros(n, np.int64))
-    scheme = GhostCell(GhostCell.Params(), g, 1.0)
+    scheme = GhostCell(GhostCell.Params(layers=layers), g, 1.0)
     scheme.set_fluid(1e-3)
     B = geo.box_size(radius, 0.05, scheme.margin)
     origin = geo.box_origins(st.position, np.array(g.spacing), B)
@@ -103,7 +105,7 @@ def test_imposed_field_and_impulse_match_a_dense_evaluation(centre):
     rng = np.random.default_rng(0)
     fields = [rng.normal(size=tuple(c + 2 for c in g.cells)) for _ in range(3)]
     want = _dense_targets(g, st.position[0], radius, st.velocity[0], st.angular_velocity[0],
-                          fields)
+                          fields, layers)
     before = [f.copy() for f in fields]
     adt = 0.5
     force, torque = scheme.apply(fields, st, adt, [np.array([0])])

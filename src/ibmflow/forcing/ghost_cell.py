@@ -2,7 +2,7 @@
 
 Inside each sphere, a node with at least one fluid node among its six neighbours (the reach of the
 second-order stencil) is a ghost node (Tseng & Ferziger 2003; one layer, where the seed's fig. 2-2
-marks three). For a ghost node G the boundary point IB is its projection on the surface and the
+marks three; ``layers`` takes up to three, docs/forcing.md, "Ghost cell's frame gap"). For a ghost node G the boundary point IB is its projection on the surface and the
 mirror point M = 2 IB - G lies in the fluid; phi_M is interpolated trilinearly from the 8
 surrounding nodes (the 3-D form of the seed's bilinear eqs. 47–51), where a node of that stencil that is
 itself inside the body is replaced by the boundary value (the reduced stencil of seed fig. 2-3),
@@ -44,7 +44,7 @@ def _offsets(p, c, run, t, origin, position, spacing, x):
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-                 count_only, gstart, inside, gnode, rel, sten, st, smask):
+                 layers, count_only, gstart, inside, gnode, rel, sten, st, smask):
     """Per run, the interval of its nodes inside the sphere (``inside[q]``: first, one past the
     last); the ghost nodes among them, particles in parallel. With count_only the number of
     ghost nodes per particle and component is returned, else the ghost arrays are filled from
@@ -55,21 +55,22 @@ def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rsta
     for p in prange(position.shape[0]):
         for c in range(3):
             counts[3 * p + c] = _ghosts(p, c, position, radius, origin, spacing, periodic, cells,
-                                        shape, rstart, runs, count_only,
+                                        shape, rstart, runs, layers, count_only,
                                         0 if count_only else gstart[3 * p + c], inside, gnode,
                                         rel, sten, st, smask)
     return counts
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _is_ghost(x, r, spacing):
-    """Whether a node at x inside the sphere has a neighbour outside it: along each axis only
-    the neighbour farther from the centre can be (rounding keeps that order), so 3 tests of 6."""
+def _is_ghost(x, r, spacing, layers=1):
+    """Whether a node at x inside the sphere has a node outside it within ``layers`` nodes along
+    an axis: along each axis the node ``layers`` away on the side farther from the centre is the
+    farthest of them (rounding keeps that order), so 3 tests."""
     for a in range(3):
         sgn = -1.0 if x[a] < 0.0 else 1.0
         dn = 0.0
         for e in range(3):
-            xe = x[e] + (sgn * spacing[a] if e == a else 0.0)
+            xe = x[e] + (sgn * layers * spacing[a] if e == a else 0.0)
             dn += xe * xe
         if dn >= r * r:
             return True
@@ -78,7 +79,7 @@ def _is_ghost(x, r, spacing):
 
 @nb.njit(cache=True, nogil=True)
 def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-            count_only, g, inside, gnode, rel, sten, st, smask):
+            layers, count_only, g, inside, gnode, rel, sten, st, smask):
     """Counting, each run's inside interval is found and kept; filling visits only that."""
     g0 = g
     x = np.empty(3)
@@ -86,8 +87,8 @@ def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rst
     ia = np.empty((3, 2), dtype=np.int64)
     sq = np.empty((3, 2))
     r = radius[p]
-    # a node closer than r - h to the centre has all six neighbours inside: not a ghost
-    shell = r - max(spacing[0], max(spacing[1], spacing[2])) * (1.0 + 1e-9)
+    # a node closer than r - layers h to the centre has every node within reach inside
+    shell = r - layers * max(spacing[0], max(spacing[1], spacing[2])) * (1.0 + 1e-9)
     for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
         run = runs[q]
         first = (run[GI] * shape[1] + run[GJ]) * shape[2] + run[GK]
@@ -101,7 +102,7 @@ def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rst
             if nlo < 0:
                 nlo = tt
             nhi = tt + 1
-            if d < shell or d == 0.0 or not _is_ghost(x, r, spacing):
+            if d < shell or d == 0.0 or not _is_ghost(x, r, spacing, layers):
                 continue
             if not count_only:
                 gnode[g] = first + tt
@@ -285,6 +286,10 @@ class GhostCell(ForcingScheme):
             "auto: for particles that moved less than 0.01 cells in the last step and are more "
             "than 3 cells from a wall; always: for all (a sphere crossing cells then feels "
             "force spikes as its ghost nodes change)")
+        layers: int = Field(1, ge=1, le=3, description="layers of ghost nodes: the nodes "
+                            "inside with a fluid node within this many nodes along an axis (the "
+                            "seed's fig. 2-2 marks three). 2 halves the lab frame's lift gap "
+                            "with time.advection: galilean, whose stencil reaches two nodes")
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
@@ -323,7 +328,7 @@ class GhostCell(ForcingScheme):
         self.solid = solid
         shape = np.array(g.shape, np.int64)
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
-                np.array(g.cells), shape, solid.rstart, solid.runs)
+                np.array(g.cells), shape, solid.rstart, solid.runs, self.params.layers)
         take = self.work.take
         self.inside = take("inside", (solid.runs.shape[0], 2), np.int64)
         z1i, z3, z8i, z1b = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 8), np.int64),
