@@ -207,6 +207,24 @@ def test_a_root_search_finds_the_known_root_and_checks_its_bracket(tmp_path):
     assert (out / "dpdx_vs_U_w.png").exists() and (out / "root_vs_driving.value.png").exists()
 
 
+def test_the_grid_inside_the_bracket_narrows_the_search(tmp_path):
+    """Grid points along the searched parameter are known values: with U_w = 0.5, 1.0 and 1.5
+    on the grid (U_b = 1, root 1) the search finds the root at the grid point 1.0 after its two
+    bracket runs, with no run of its own beyond them (without the grid's values, Brent's
+    secant step lands near 1 and runs a third point)."""
+    (tmp_path / "channel.yaml").write_text(CHANNEL)
+    text = SEARCH.replace("driving.value: [1.0, 4.0]",
+                          "driving.value: [1.0]\n  U_w: [0.5, 1.0, 1.5]")
+    out = tmp_path / "out"
+    proc = _cli(_study(tmp_path, text), "--out", out, "--jobs", "2", "--threads", "1")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads((out / "study.json").read_text())
+    (found,) = data["search"]["results"]
+    assert found["status"] == "ok" and found["root"] == 1.0, found
+    assert found["runs"] == 2, found
+    assert len(data["rows"]) == 5  # 3 grid + 2 bracket ends
+
+
 def _log_times(out: Path) -> dict[str, int]:
     return {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/log.txt")}
 

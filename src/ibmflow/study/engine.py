@@ -27,7 +27,8 @@ from ibmflow.output.atomic import atomic_path, write_json
 from ibmflow.runner import run_time, stop_on_signals
 from ibmflow.study.config import FIXED_COLUMNS, Study, load_study
 from ibmflow.study.plan import (FINAL, RESULT, Planner, Point, SearchResult, StudyError,
-                                StudyResult, describe_point, PointEnded, RootFound, StopStudy)
+                                StudyResult, describe_point, PointEnded, RootFound, StopStudy,
+                                sign_change)
 
 __all__ = ["StudyError", "run_study", "Point", "StudyResult"]
 
@@ -134,6 +135,7 @@ class Engine:
     def search(self, res: SearchResult) -> None:
         s = self.study.search
         values: dict[float, float] = {}
+        known: set[float] = set()  # grid points inside the bracket: not the search's own runs
 
         def point(x: float) -> Point:
             params = {k: (x if k == s.along else res.combo[k]) for k in self.params}
@@ -148,7 +150,7 @@ class Engine:
         def value(x: float, p: Point | None = None) -> float:
             if x in values:
                 return values[x]
-            if len(values) >= s.max_runs:
+            if len(values) - len(known) >= s.max_runs:
                 raise PointEnded("not converged", f"no root within {s.max_runs} runs (max_runs)")
             p = p or point(x)
             p.done.wait()
@@ -169,9 +171,20 @@ class Engine:
         try:
             pa, pb = point(a), point(b)  # both ends at once
             fa, fb = value(a, pa), value(b, pb)
-            if fa * fb > 0:
+            for q in self.grid:  # the grid's values inside the bracket narrow it for free
+                x = q.params.get(s.along)
+                if a < x < b and all(q.params[k] == v for k, v in res.combo.items()):
+                    q.done.wait()
+                    known.add(x)
+                    try:
+                        value(x, q)
+                    except PointEnded:  # a failed grid run: the bracket does without it
+                        known.discard(x)
+            pair = sign_change(values)
+            if pair is None:
                 raise PointEnded("no bracket", f"{s.metric} - {s.target:g} is {fa:.4g} at {s.along}="
                                            f"{a:g} and {fb:.4g} at {b:g}: no sign change")
+            a, b = pair
             from scipy.optimize import brentq
 
             root, info = brentq(value, a, b, xtol=s.xtol, maxiter=s.max_runs, full_output=True,
@@ -189,7 +202,7 @@ class Engine:
             res.status, res.message = "failed", f"{type(exc).__name__}: {exc}"
         if res.root is not None and res.root in values:
             res.metric = values[res.root] + s.target
-        res.runs = len(values)
+        res.runs = len(values) - len(known)
         self.results.put(("search", res))
 
     # --- tables ---------------------------------------------------------------------------
@@ -330,18 +343,6 @@ class Engine:
             self.echo(head + f"{r.status}: {r.message}")
 
 
-def make_executor(jobs: int | None, threads: int | None, scheduler: str | None,
-                  local_cluster: int | None):
-    from ibmflow.study.executors import DaskPool, LocalPool
-
-    if scheduler is not None or local_cluster is not None:
-        if jobs is not None:
-            raise StudyError("--jobs is for the local pool; a Dask cluster runs as many at a "
-                             "time as it has worker threads")
-        return DaskPool(scheduler=scheduler, local_cluster=local_cluster, threads=threads)
-    return LocalPool(jobs or 1, threads)
-
-
 def run_study(path: str | Path, out: str | Path, jobs: int | None = None,
               threads: int | None = None, scheduler: str | None = None,
               local_cluster: int | None = None, retry_failed: bool = False, executor=None,
@@ -360,6 +361,8 @@ def run_study(path: str | Path, out: str | Path, jobs: int | None = None,
     engine.plan()
     own = executor is None
     if own:  # before the folder is made: an unreachable scheduler leaves nothing behind
+        from ibmflow.study.executors import make_executor
+
         engine.executor = make_executor(jobs, threads, scheduler, local_cluster)
     try:
         with lock_folder(out):

@@ -18,6 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ibmflow.runner import run_case, threads_per_job
+from ibmflow.study.plan import StudyError
 
 __all__ = ["execute", "LocalPool", "DaskPool", "ExecutorError"]
 
@@ -155,3 +156,14 @@ class DaskPool:
                     obj.close()
                 except Exception:  # noqa: BLE001 - closing a cluster that is already gone
                     pass
+
+
+def make_executor(jobs: int | None, threads: int | None, scheduler: str | None,
+                  local_cluster: int | None):
+    """The local pool, or a Dask one where a scheduler or a local cluster is named."""
+    if scheduler is not None or local_cluster is not None:
+        if jobs is not None:
+            raise StudyError("--jobs is for the local pool; a Dask cluster runs as many at a "
+                             "time as it has worker threads")
+        return DaskPool(scheduler=scheduler, local_cluster=local_cluster, threads=threads)
+    return LocalPool(jobs or 1, threads)

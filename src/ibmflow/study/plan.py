@@ -83,6 +83,16 @@ class StudyResult:
     figures: list[Path]
 
 
+def sign_change(values: dict[float, float]) -> tuple[float, float] | None:
+    """The first pair of neighbouring abscissae, in increasing order, whose values change sign
+    (the narrowest bracket the known values give), or None."""
+    xs = sorted(values)
+    for x0, x1 in zip(xs, xs[1:]):
+        if values[x0] * values[x1] <= 0.0:
+            return x0, x1
+    return None
+
+
 class StopStudy(Exception):
     pass
 
