@@ -53,6 +53,7 @@ search:
   along: z_over_h
   bracket: [0.4, 0.8]
   tolerance: 0.005
+  metric_tolerance: 0.005   # |f_L| within its windowed mean's drift (0.001-0.005)
   max_runs: 8
 figures:
   - {x: z_over_h, y: f_L, lines: [Re, forcing.kind], error: f_L_std, name: lift_profile}
