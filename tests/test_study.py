@@ -225,6 +225,24 @@ def test_the_grid_inside_the_bracket_narrows_the_search(tmp_path):
     assert len(data["rows"]) == 5  # 3 grid + 2 bracket ends
 
 
+def test_a_search_out_of_runs_names_its_bracket_and_estimate(tmp_path):
+    """max_runs 3 and metric_tolerance 0: the bracket ends and Brent's secant step (within
+    round-off of the root, the metric being linear in U_w, root 1) run, the next step is
+    refused; the row says where the root lies and the secant's estimate there."""
+    (tmp_path / "channel.yaml").write_text(CHANNEL)
+    text = SEARCH.replace("driving.value: [1.0, 4.0]", "driving.value: [1.0]").replace(
+        "metric_tolerance: 1.0e-9, max_runs: 8", "metric_tolerance: 0.0, max_runs: 3")
+    out = tmp_path / "out"
+    proc = _cli(_study(tmp_path, text), "--out", out, "--jobs", "2", "--threads", "1")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    (res,) = json.loads((out / "study.json").read_text())["search"]["results"]
+    assert res["status"] == "not converged" and res["runs"] == 3 and res["root"] is None
+    lo, hi = map(float, res["message"].split("U_w = [", 1)[1].split("]", 1)[0].split(", "))
+    assert lo <= 1.0 + 1e-9 and hi >= 1.0 - 1e-9 and (lo, hi) != (0.25, 2.0), res["message"]
+    est = float(res["message"].rsplit("linear estimate ", 1)[1])
+    assert est == pytest.approx(1.0, rel=1e-6), res["message"]
+
+
 def _log_times(out: Path) -> dict[str, int]:
     return {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/log.txt")}
 

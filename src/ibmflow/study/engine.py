@@ -28,7 +28,7 @@ from ibmflow.runner import run_time, stop_on_signals
 from ibmflow.study.config import FIXED_COLUMNS, Study, load_study
 from ibmflow.study.plan import (FINAL, RESULT, Planner, Point, SearchResult, StudyError,
                                 StudyResult, describe_point, PointEnded, RootFound, StopStudy,
-                                sign_change)
+                                bracket_note, sign_change)
 
 __all__ = ["StudyError", "run_study", "Point", "StudyResult"]
 
@@ -151,7 +151,8 @@ class Engine:
             if x in values:
                 return values[x]
             if len(values) - len(known) >= s.max_runs:
-                raise PointEnded("not converged", f"no root within {s.max_runs} runs (max_runs)")
+                raise PointEnded("not converged", f"no root within {s.max_runs} runs (max_runs)"
+                                 + bracket_note(values, s.along))
             p = p or point(x)
             p.done.wait()
             if self.stop.is_set() and p.status != "ok":

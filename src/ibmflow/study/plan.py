@@ -93,6 +93,16 @@ def sign_change(values: dict[float, float]) -> tuple[float, float] | None:
     return None
 
 
+def bracket_note(values: dict[float, float], along: str) -> str:
+    """Where the known values still bracket the root, and the secant's estimate there."""
+    pair = sign_change(values)
+    if pair is None:
+        return ""
+    (x0, x1), (f0, f1) = pair, (values[pair[0]], values[pair[1]])
+    est = x0 - f0 * (x1 - x0) / (f1 - f0) if f1 != f0 else 0.5 * (x0 + x1)
+    return f"; the root lies in {along} = [{x0:.6g}, {x1:.6g}], linear estimate {est:.6g}"
+
+
 class StopStudy(Exception):
     pass
 
