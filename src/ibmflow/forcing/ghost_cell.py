@@ -2,14 +2,15 @@
 
 Inside each sphere, a node with at least one fluid node among its six neighbours (the reach of the
 second-order stencil) is a ghost node (Tseng & Ferziger 2003; one layer, where the seed's fig. 2-2
-marks three; ``layers`` takes up to three, docs/forcing.md, "Ghost cell's frame gap"). For a
-ghost node G the boundary point IB is its projection on the surface and the mirror point M = 2 IB - G lies in the fluid; phi_M is interpolated trilinearly from the 8
-surrounding nodes (the 3-D form of the seed's bilinear eqs. 47–51), where a node of that stencil that is
-itself inside the body is replaced by the boundary value (the reduced stencil of seed fig. 2-3),
-and phi_G = 2 phi_IB - phi_M (52). Deeper nodes take the rigid-body velocity. The values are imposed
-on the predicted velocity before the projection (Fadlun et al. 2000), the ghost values with the
-last pressure gradient added (``pressure_correction``), and the impulse follows from the momentum
-balance of the forced fluid (see ibmflow.forcing.base).
+marks three; ``layers`` takes up to three, docs/forcing.md, "Ghost cell's frame gap"). For a ghost
+node G the boundary point IB is its projection on the surface and the mirror point M = 2 IB - G
+lies in the fluid; phi_M is interpolated trilinearly from the 8 surrounding nodes (the 3-D form of
+the seed's bilinear eqs. 47–51), where a node of that stencil that is itself inside the body is
+replaced by the boundary value (the reduced stencil of seed fig. 2-3), and phi_G = 2 phi_IB - phi_M
+(52). Deeper nodes take the rigid-body velocity. The values are imposed on the predicted velocity
+before the projection (Fadlun et al. 2000), the ghost values with the last pressure gradient added
+(``pressure_correction``), and the impulse follows from the momentum balance of the forced fluid
+(see ibmflow.forcing.base).
 """
 
 from __future__ import annotations
