@@ -1,7 +1,8 @@
 """The ghost-cell imposition (Tseng & Ferziger 2003; the seed's eqs. 47–52) against a dense
 evaluation of the same rules on every node of the grid: nodes inside a sphere take its rigid
 velocity, except ghost nodes (inside, with a neighbour outside), which take 2 u_IB - u_M, u_M
-trilinear at the mirror point with stencil nodes inside the body replaced by u_IB."""
+trilinear at the mirror point with stencil nodes inside the body replaced by u_IB; with an image
+point at least l from the surface, u_IB + (|G - IB| / l)(u_IB - u_M)."""
 
 import numpy as np
 import pytest
@@ -33,7 +34,7 @@ def test_three_far_neighbours_decide_as_six():
         assert _is_ghost(x, r, h) == six
 
 
-def _dense_targets(g, centre, radius, vel, omega, fields, layers=1):
+def _dense_targets(g, centre, radius, vel, omega, fields, layers=1, lmin=0.0):
     """The imposed field of every component by the rules above, in numpy, periodic grid."""
     h = np.array(g.spacing)
     L = np.array(g.lengths)
@@ -63,7 +64,8 @@ def _dense_targets(g, centre, radius, vel, omega, fields, layers=1):
             dd = np.linalg.norm(x)
             xb = x * radius / dd
             ub = vel[c] + np.cross(omega, xb)[c]
-            xm = centre + x * (2 * radius - dd) / dd
+            ell = max(radius - dd, lmin)
+            xm = centre + x * (radius + ell) / dd
             s = xm / h - np.array([geo.node_offset(c, a) for a in range(3)])
             s0 = np.floor(s).astype(int)
             t = s - s0
@@ -78,25 +80,27 @@ def _dense_targets(g, centre, radius, vel, omega, fields, layers=1):
                     W = (U - 1) % np.array(g.cells) + 1
                     val = f[W[0], W[1], W[2]]
                 phim += w * val
-            new[I + 1, J + 1, K + 1] = 2 * ub - phim
+            new[I + 1, J + 1, K + 1] = ub + (radius - dd) / ell * (ub - phim)
         out.append(new)
     return out
 
 
-@pytest.mark.parametrize("centre, layers", [([0.51, 0.47, 0.503], 1), ([0.03, 0.5, 0.96], 1),
-                                            ([0.51, 0.47, 0.503], 2), ([0.03, 0.5, 0.96], 3)])
-def test_imposed_field_and_impulse_match_a_dense_evaluation(centre, layers):
+@pytest.mark.parametrize("centre, layers, image", [
+    ([0.51, 0.47, 0.503], 1, 0.0), ([0.03, 0.5, 0.96], 1, 0.0), ([0.51, 0.47, 0.503], 2, 0.0),
+    ([0.03, 0.5, 0.96], 3, 0.0), ([0.51, 0.47, 0.503], 1, 1.75), ([0.03, 0.5, 0.96], 2, 1.75)])
+def test_imposed_field_and_impulse_match_a_dense_evaluation(centre, layers, image):
     """Every node's value after the imposition, at the domain's centre and across two periodic
     seams, within round-off (1e-12 of the field's scale); the impulse is the field's change
     summed (the momentum given to the fluid) and its moment. ``layers``: ghost nodes are the
-    nodes inside with a node outside within that many nodes along an axis."""
+    nodes inside with a node outside within that many nodes along an axis; ``image``: the image
+    point's least distance from the surface in grid spacings (0: the mirror point)."""
     g = Grid(cells=(20, 20, 20), lengths=(1.0, 1.0, 1.0), periodic=(True, True, True))
     radius = 0.2
     n = 1
     st = ParticleState(np.array([centre], float), np.array([[0.3, -0.2, 0.1]]),
                        np.array([[1.1, 0.4, -0.7]]), np.full(n, radius), np.full(n, 2.0),
                        np.zeros(n, np.int64))
-    scheme = GhostCell(GhostCell.Params(layers=layers), g, 1.0)
+    scheme = GhostCell(GhostCell.Params(layers=layers, image_distance=image), g, 1.0)
     scheme.set_fluid(1e-3)
     B = geo.box_size(radius, 0.05, scheme.margin)
     origin = geo.box_origins(st.position, np.array(g.spacing), B)
@@ -105,7 +109,7 @@ def test_imposed_field_and_impulse_match_a_dense_evaluation(centre, layers):
     rng = np.random.default_rng(0)
     fields = [rng.normal(size=tuple(c + 2 for c in g.cells)) for _ in range(3)]
     want = _dense_targets(g, st.position[0], radius, st.velocity[0], st.angular_velocity[0],
-                          fields, layers)
+                          fields, layers, image * max(g.spacing))
     before = [f.copy() for f in fields]
     adt = 0.5
     force, torque = scheme.apply(fields, st, adt, [np.array([0])])

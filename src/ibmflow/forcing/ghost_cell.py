@@ -45,7 +45,7 @@ def _offsets(p, c, run, t, origin, position, spacing, x):
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-                 layers, count_only, gstart, inside, gnode, rel, sten, st, smask):
+                 layers, lmin, count_only, gstart, inside, gnode, rel, sten, st, smask):
     """Per run, the interval of its nodes inside the sphere (``inside[q]``: first, one past the
     last); the ghost nodes among them, particles in parallel. With count_only the number of
     ghost nodes per particle and component is returned, else the ghost arrays are filled from
@@ -56,7 +56,7 @@ def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rsta
     for p in prange(position.shape[0]):
         for c in range(3):
             counts[3 * p + c] = _ghosts(p, c, position, radius, origin, spacing, periodic, cells,
-                                        shape, rstart, runs, layers, count_only,
+                                        shape, rstart, runs, layers, lmin, count_only,
                                         0 if count_only else gstart[3 * p + c], inside, gnode,
                                         rel, sten, st, smask)
     return counts
@@ -80,7 +80,7 @@ def _is_ghost(x, r, spacing, layers=1):
 
 @nb.njit(cache=True, nogil=True)
 def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-            layers, count_only, g, inside, gnode, rel, sten, st, smask):
+            layers, lmin, count_only, g, inside, gnode, rel, sten, st, smask):
     """Counting, each run's inside interval is found and kept; filling visits only that."""
     g0 = g
     x = np.empty(3)
@@ -109,9 +109,11 @@ def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rst
                 gnode[g] = first + tt
                 for a in range(3):
                     rel[g, a] = x[a]
-                # mirror point M = 2 IB - G (absolute, unwrapped); its stencil per axis
+                # image point M = IB + l n, l = max(|G - IB|, lmin) (absolute, unwrapped): the
+                # mirror 2 IB - G, or farther out; its stencil per axis
+                ell = max(r - d, lmin)
                 for a in range(3):
-                    xm = position[p, a] + x[a] * (r + (r - d)) / d
+                    xm = position[p, a] + x[a] * (r + ell) / d
                     sa = xm / spacing[a] - node_offset(c, a)
                     s0[a] = int(np.floor(sa))
                     st[g, a] = sa - s0[a]
@@ -169,9 +171,11 @@ def _pgrad(phi, c, idx, s1, s2, dinv, periodic):
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity, omega, radius,
-                  phi, cp, dinv, periodic, target):
+                  lmin, phi, cp, dinv, periodic, target):
     """The value every ghost node takes, from the field before any is set: 2 u_IB - u_M (seed
-    eq. 52), u_IB the rigid velocity at the node's projection on the surface; particles in
+    eq. 52), u_IB the rigid velocity at the node's projection on the surface; with the image
+    point M farther out than the mirror (l > |G - IB|), the line through u_IB and u_M taken at
+    G: u_IB + (|G - IB| / l)(u_IB - u_M); particles in
     parallel (reads only). Where cp[p] = alpha dt != 0 the ghost node's value is meant for the
     projected field the stage ends with: cp grad(phi) of the last pressure is added to it (Kim &
     Moin 1985's boundary condition for the intermediate velocity), so the projection moves it
@@ -202,7 +206,8 @@ def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity,
                             val = ub if (smask[g] >> m) & 1 else f[sten[g, m]]
                             phim += wgt * val
                             m += 1
-                target[g] = 2.0 * ub - phim
+                k = (r - d) / max(r - d, lmin)
+                target[g] = ub + k * (ub - phim)
                 if cp[p] != 0.0:
                     target[g] += cp[p] * _pgrad(phi, c, gnode[g], s1, s2, dinv, periodic)
 
@@ -291,6 +296,15 @@ class GhostCell(ForcingScheme):
                             "inside with a fluid node within this many nodes along an axis (the "
                             "seed's fig. 2-2 marks three). 2 halves the lab frame's lift gap "
                             "with time.advection: galilean, whose stencil reaches two nodes")
+        image_distance: float = Field(0.0, ge=0.0, le=3.0, description="least distance of the "
+                                      "image point from the surface in grid spacings: 0, the "
+                                      "mirror image 2 IB - G (seed eq. 52); from sqrt(3) on, "
+                                      "its interpolation cell lies wholly in the fluid and no "
+                                      "node of it is replaced by the boundary value")
+
+    def _lmin(self) -> float:
+        """The image point's least distance from the surface."""
+        return self.params.image_distance * max(self.grid.spacing)
 
     def set_fluid(self, nu: float) -> None:
         super().set_fluid(nu)
@@ -329,7 +343,8 @@ class GhostCell(ForcingScheme):
         self.solid = solid
         shape = np.array(g.shape, np.int64)
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
-                np.array(g.cells), shape, solid.rstart, solid.runs, self.params.layers)
+                np.array(g.cells), shape, solid.rstart, solid.runs, self.params.layers,
+                self._lmin())
         take = self.work.take
         self.inside = take("inside", (solid.runs.shape[0], 2), np.int64)
         z1i, z3, z8i, z1b = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 8), np.int64),
@@ -360,7 +375,8 @@ class GhostCell(ForcingScheme):
         phi = fl.phi if fl is not None else np.zeros((1, 1, 1))
         cp = adt * self.corrected if fl is not None else np.zeros(n)
         ghost_targets(*views, shape, self.gstart, self.gnode, self.rel, self.sten, self.st,
-                      self.smask, state.velocity, state.angular_velocity, state.radius, phi, cp,
+                      self.smask, state.velocity, state.angular_velocity, state.radius,
+                      self._lmin(), phi, cp,
                       np.array([1.0 / h for h in g.spacing]), np.array(g.periodic), self.target)
         for members in groups:
             impose(*views, shape, members, state.velocity, state.angular_velocity,
