@@ -7,7 +7,10 @@ node G the boundary point IB is its projection on the surface and the mirror poi
 lies in the fluid; phi_M is interpolated trilinearly from the 8 surrounding nodes (the 3-D form of
 the seed's bilinear eqs. 47–51), where a node of that stencil that is itself inside the body is
 replaced by the boundary value (the reduced stencil of seed fig. 2-3), and phi_G = 2 phi_IB - phi_M
-(52). Deeper nodes take the rigid-body velocity. The values are imposed on the predicted velocity
+(52). ``image_distance`` moves the image point farther out, to where no node of its stencil is
+inside; ``extrapolation: quadratic`` adds a second one a grid spacing beyond it and takes the
+parabola through u_IB and both (the geometry is in ibmflow.forcing.ghost_nodes). Deeper nodes
+take the rigid-body velocity. The values are imposed on the predicted velocity
 before the projection (Fadlun et al. 2000), the ghost values with the last pressure gradient added
 (``pressure_correction``), and the impulse follows from the momentum balance of the forced fluid
 (see ibmflow.forcing.base).
@@ -23,128 +26,11 @@ from numba import prange
 from pydantic import Field
 
 from ibmflow.forcing.base import CouplingParams, ForcingScheme
-from ibmflow.forcing.geometry import add_moment, node_offset, rigid_velocity, wrap_index
-from ibmflow.forcing.solid import (GI, GJ, GK, LEN, RI, RJ, RK, _first, _moment, _prefetch_run,
-                                   flat, run_rigid)
+from ibmflow.forcing.geometry import add_moment, rigid_velocity
+from ibmflow.forcing.ghost_nodes import build_ghosts
+from ibmflow.forcing.solid import _first, _moment, _prefetch_run, flat, run_rigid
 from ibmflow.prefetch import AHEAD, prefetch
 from ibmflow.workspace import Workspace
-
-
-@nb.njit(cache=True, nogil=True)
-def _upper(c, a, cells, periodic):
-    return cells[a] - (1 if (c == a and not periodic[a]) else 0)
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _offsets(p, c, run, t, origin, position, spacing, x):
-    """x = a run's node t relative to the particle's centre."""
-    x[0] = (origin[p, c, 0] + run[RI] + node_offset(c, 0)) * spacing[0] - position[p, 0]
-    x[1] = (origin[p, c, 1] + run[RJ] + node_offset(c, 1)) * spacing[1] - position[p, 1]
-    x[2] = (origin[p, c, 2] + run[RK] + t + node_offset(c, 2)) * spacing[2] - position[p, 2]
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-                 layers, lmin, count_only, gstart, inside, gnode, rel, sten, st, smask):
-    """Per run, the interval of its nodes inside the sphere (``inside[q]``: first, one past the
-    last); the ghost nodes among them, particles in parallel. With count_only the number of
-    ghost nodes per particle and component is returned, else the ghost arrays are filled from
-    ``gstart[3 p + c]`` (flat node index, position relative to the centre, the mirror point's
-    trilinear stencil: 8 flat indices, the fractions t per axis, a bit per stencil node that lies
-    inside the body or outside the domain)."""
-    counts = np.zeros(3 * position.shape[0], dtype=np.int64)
-    for p in prange(position.shape[0]):
-        for c in range(3):
-            counts[3 * p + c] = _ghosts(p, c, position, radius, origin, spacing, periodic, cells,
-                                        shape, rstart, runs, layers, lmin, count_only,
-                                        0 if count_only else gstart[3 * p + c], inside, gnode,
-                                        rel, sten, st, smask)
-    return counts
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _is_ghost(x, r, spacing, layers=1):
-    """Whether a node at x inside the sphere has a node outside it within ``layers`` nodes along
-    an axis: along each axis the node ``layers`` away on the side farther from the centre is the
-    farthest of them (rounding keeps that order), so 3 tests."""
-    for a in range(3):
-        sgn = -1.0 if x[a] < 0.0 else 1.0
-        dn = 0.0
-        for e in range(3):
-            xe = x[e] + (sgn * layers * spacing[a] if e == a else 0.0)
-            dn += xe * xe
-        if dn >= r * r:
-            return True
-    return False
-
-
-@nb.njit(cache=True, nogil=True)
-def _ghosts(p, c, position, radius, origin, spacing, periodic, cells, shape, rstart, runs,
-            layers, lmin, count_only, g, inside, gnode, rel, sten, st, smask):
-    """Counting, each run's inside interval is found and kept; filling visits only that."""
-    g0 = g
-    x = np.empty(3)
-    s0 = np.empty(3, dtype=np.int64)
-    ia = np.empty((3, 2), dtype=np.int64)
-    sq = np.empty((3, 2))
-    r = radius[p]
-    # a node closer than r - layers h to the centre has every node within reach inside
-    shell = r - layers * max(spacing[0], max(spacing[1], spacing[2])) * (1.0 + 1e-9)
-    for q in range(rstart[3 * p + c], rstart[3 * p + c + 1]):
-        run = runs[q]
-        first = (run[GI] * shape[1] + run[GJ]) * shape[2] + run[GK]
-        lo, hi = (0, run[LEN]) if count_only else (inside[q, 0], inside[q, 1])
-        nlo, nhi = -1, -1
-        for tt in range(lo, hi):
-            _offsets(p, c, run, tt, origin, position, spacing, x)
-            d = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
-            if d >= r:
-                continue
-            if nlo < 0:
-                nlo = tt
-            nhi = tt + 1
-            if d < shell or d == 0.0 or not _is_ghost(x, r, spacing, layers):
-                continue
-            if not count_only:
-                gnode[g] = first + tt
-                for a in range(3):
-                    rel[g, a] = x[a]
-                # image point M = IB + l n, l = max(|G - IB|, lmin) (absolute, unwrapped): the
-                # mirror 2 IB - G, or farther out; its stencil per axis
-                ell = max(r - d, lmin)
-                for a in range(3):
-                    xm = position[p, a] + x[a] * (r + ell) / d
-                    sa = xm / spacing[a] - node_offset(c, a)
-                    s0[a] = int(np.floor(sa))
-                    st[g, a] = sa - s0[a]
-                    for o in range(2):
-                        Ua = s0[a] + o
-                        xa = (Ua + node_offset(c, a)) * spacing[a] - position[p, a]
-                        sq[a, o] = xa * xa
-                        ia[a, o] = wrap_index(Ua, cells[a], periodic[a],
-                                              _upper(c, a, cells, periodic))
-                m = 0
-                mask = 0
-                for di in range(2):
-                    for dj in range(2):
-                        for dk in range(2):
-                            dd = 0.0
-                            dd += sq[0, di]
-                            dd += sq[1, dj]
-                            dd += sq[2, dk]
-                            I, J, K = ia[0, di], ia[1, dj], ia[2, dk]
-                            valid = I >= 0 and J >= 0 and K >= 0
-                            sten[g, m] = ((max(I, 1) * shape[1] + max(J, 1)) * shape[2]
-                                          + max(K, 1))
-                            # inside the body or outside the domain: the boundary value
-                            if np.sqrt(dd) < r or not valid:
-                                mask |= 1 << m
-                            m += 1
-                smask[g] = mask
-            g += 1
-        if count_only:
-            inside[q, 0], inside[q, 1] = (nlo, nhi) if nlo >= 0 else (0, 0)
-    return g - g0
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -171,11 +57,12 @@ def _pgrad(phi, c, idx, s1, s2, dinv, periodic):
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity, omega, radius,
-                  lmin, phi, cp, dinv, periodic, target):
+                  lmin, hstep, phi, cp, dinv, periodic, target):
     """The value every ghost node takes, from the field before any is set: 2 u_IB - u_M (seed
     eq. 52), u_IB the rigid velocity at the node's projection on the surface; with the image
     point M farther out than the mirror (l > |G - IB|), the line through u_IB and u_M taken at
-    G: u_IB + (|G - IB| / l)(u_IB - u_M); particles in
+    G: u_IB + (|G - IB| / l)(u_IB - u_M); with two image points (the stencil's second slot, at
+    l + hstep), the parabola through u_IB and both. Particles in
     parallel (reads only). Where cp[p] = alpha dt != 0 the ghost node's value is meant for the
     projected field the stage ends with: cp grad(phi) of the last pressure is added to it (Kim &
     Moin 1985's boundary condition for the intermediate velocity), so the projection moves it
@@ -183,6 +70,7 @@ def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity,
     corrected there too, the ghost value would take twice the pressure gradient, a feedback
     that grew without bound within 52 steps (docs/forcing.md)."""
     s1, s2 = shape[1], shape[2]
+    npts = smask.shape[1]
     for p in prange(radius.shape[0]):
         r = radius[p]
         for c in range(3):
@@ -190,24 +78,38 @@ def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity,
             end = gstart[3 * p + c + 1]
             for g in range(gstart[3 * p + c], end):
                 if g + AHEAD < end:  # the mirror stencil's four rows of a ghost ahead
-                    for m in range(0, 8, 2):
+                    for m in range(0, 8 * npts, 2):
                         prefetch(f, sten[g + AHEAD, m])
                 d = np.sqrt(rel[g, 0] ** 2 + rel[g, 1] ** 2 + rel[g, 2] ** 2)
                 ub = rigid_velocity(c, p, velocity, omega, rel[g, 0] * r / d, rel[g, 1] * r / d,
                                     rel[g, 2] * r / d)
-                phim = 0.0
-                m = 0
-                for di in range(2):
-                    for dj in range(2):
-                        for dk in range(2):
-                            wgt = (st[g, 0] if di == 1 else 1.0 - st[g, 0]) * \
-                                (st[g, 1] if dj == 1 else 1.0 - st[g, 1]) * \
-                                (st[g, 2] if dk == 1 else 1.0 - st[g, 2])
-                            val = ub if (smask[g] >> m) & 1 else f[sten[g, m]]
-                            phim += wgt * val
-                            m += 1
-                k = (r - d) / max(r - d, lmin)
-                target[g] = ub + k * (ub - phim)
+                phi0 = 0.0
+                phi1 = 0.0
+                for kk in range(npts):
+                    phim = 0.0
+                    m = 0
+                    for di in range(2):
+                        for dj in range(2):
+                            for dk in range(2):
+                                wgt = (st[g, 3 * kk] if di == 1 else 1.0 - st[g, 3 * kk]) * \
+                                    (st[g, 3 * kk + 1] if dj == 1 else 1.0 - st[g, 3 * kk + 1]) * \
+                                    (st[g, 3 * kk + 2] if dk == 1 else 1.0 - st[g, 3 * kk + 2])
+                                val = ub if (smask[g, kk] >> m) & 1 else f[sten[g, 8 * kk + m]]
+                                phim += wgt * val
+                                m += 1
+                    if kk == 0:
+                        phi0 = phim
+                    else:
+                        phi1 = phim
+                e = r - d  # the ghost's depth
+                l1 = max(e, lmin)
+                if npts == 1:
+                    target[g] = ub + e / l1 * (ub - phi0)
+                else:  # Lagrange through (0, u_IB), (l1, phi_0), (l2, phi_1), at -e
+                    l2 = l1 + hstep
+                    target[g] = ((e + l1) * (e + l2) / (l1 * l2) * ub
+                                 - e * (e + l2) / (l1 * hstep) * phi0
+                                 + e * (e + l1) / (l2 * hstep) * phi1)
                 if cp[p] != 0.0:
                     target[g] += cp[p] * _pgrad(phi, c, gnode[g], s1, s2, dinv, periodic)
 
@@ -256,6 +158,9 @@ def impose(u, v, w, shape, members, velocity, omega, position, origin, spacing, 
             torque[p, e] = ts[e]
 
 
+# the least image distance (grid spacings) of the quadratic extrapolation: beyond sqrt(3) h
+# from a convex surface no node of the point's cell is inside
+QUADRATIC_IMAGE = 1.75
 # a particle that moves less than this fraction of a cell per step keeps its ghost nodes for
 # tens of steps: the last pressure belongs to them (docs/forcing.md, "Ghost cell: the pressure")
 STILL = 0.01
@@ -301,6 +206,25 @@ class GhostCell(ForcingScheme):
                                       "mirror image 2 IB - G (seed eq. 52); from sqrt(3) on, "
                                       "its interpolation cell lies wholly in the fluid and no "
                                       "node of it is replaced by the boundary value")
+        extrapolation: Literal["linear", "quadratic"] = Field(
+            "linear", description="ghost values from the line through u_IB and the image "
+            "point, or from the parabola through u_IB, the image point and a second one a grid "
+            "spacing farther out (needs image_distance >= 1.75, so that no stencil node of "
+            "either is replaced by the boundary value)")
+
+    @classmethod
+    def check(cls, params, scene) -> list[tuple[str, str]]:
+        errors = super().check(params, scene)
+        if params.extrapolation == "quadratic" and params.image_distance < QUADRATIC_IMAGE:
+            errors.append(("forcing.image_distance", f"extrapolation: quadratic needs the image "
+                           f"point at least {QUADRATIC_IMAGE} grid spacings from the surface "
+                           f"(this scene: {params.image_distance}), so that its interpolation "
+                           "cell lies in the fluid; set it to 1.75 or more, or use linear"))
+        return errors
+
+    def _npts(self) -> int:
+        """Image points per ghost node."""
+        return 2 if self.params.extrapolation == "quadratic" else 1
 
     def _lmin(self) -> float:
         """The image point's least distance from the surface."""
@@ -344,20 +268,21 @@ class GhostCell(ForcingScheme):
         shape = np.array(g.shape, np.int64)
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
                 np.array(g.cells), shape, solid.rstart, solid.runs, self.params.layers,
-                self._lmin())
+                self._lmin(), self._npts())
         take = self.work.take
         self.inside = take("inside", (solid.runs.shape[0], 2), np.int64)
-        z1i, z3, z8i, z1b = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 8), np.int64),
-                             np.zeros(0, np.uint8))
+        k = self._npts()
+        z1i, z3, z8i, z1b = (np.zeros(0, np.int64), np.zeros((0, 3)),
+                             np.zeros((0, 8 * k), np.int64), np.zeros((0, k), np.uint8))
         counts = build_ghosts(*args, True, z1i, self.inside, z1i, z3, z8i, z3, z1b)
         self.gstart = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
         ng = int(self.gstart[-1])
         self.gnode = take("gnode", ng, np.int64)
         self.rel = take("rel", (ng, 3))
         self.target = take("target", ng)
-        self.sten = take("sten", (ng, 8), np.int64)
-        self.st = take("st", (ng, 3))
-        self.smask = take("smask", ng, np.uint8)
+        self.sten = take("sten", (ng, 8 * k), np.int64)
+        self.st = take("st", (ng, 3 * k))
+        self.smask = take("smask", (ng, k), np.uint8)
         build_ghosts(*args, False, self.gstart, self.inside, self.gnode, self.rel, self.sten,
                      self.st, self.smask)
 
@@ -376,7 +301,7 @@ class GhostCell(ForcingScheme):
         cp = adt * self.corrected if fl is not None else np.zeros(n)
         ghost_targets(*views, shape, self.gstart, self.gnode, self.rel, self.sten, self.st,
                       self.smask, state.velocity, state.angular_velocity, state.radius,
-                      self._lmin(), phi, cp,
+                      self._lmin(), max(g.spacing), phi, cp,
                       np.array([1.0 / h for h in g.spacing]), np.array(g.periodic), self.target)
         for members in groups:
             impose(*views, shape, members, state.velocity, state.angular_velocity,
