@@ -107,7 +107,8 @@ def _dense_targets(g, centre, radius, vel, omega, fields, layers=1, lmin=0.0, qu
     ([0.51, 0.47, 0.503], 1, 0.0, "linear"), ([0.03, 0.5, 0.96], 1, 0.0, "linear"),
     ([0.51, 0.47, 0.503], 2, 0.0, "linear"), ([0.03, 0.5, 0.96], 3, 0.0, "linear"),
     ([0.51, 0.47, 0.503], 1, 1.75, "linear"), ([0.03, 0.5, 0.96], 2, 1.75, "linear"),
-    ([0.51, 0.47, 0.503], 1, 1.75, "quadratic"), ([0.03, 0.5, 0.96], 2, 2.0, "quadratic")])
+    ([0.51, 0.47, 0.503], 1, 1.75, "quadratic"), ([0.03, 0.5, 0.96], 2, 2.0, "quadratic"),
+    ([0.51, 0.47, 0.503], 3, 1.75, "quadratic")])
 def test_imposed_field_and_impulse_match_a_dense_evaluation(centre, layers, image,
                                                             extrapolation):
     """Every node's value after the imposition, at the domain's centre and across two periodic

@@ -103,7 +103,9 @@ def ghost_targets(u, v, w, shape, gstart, gnode, rel, sten, st, smask, velocity,
                         phi1 = phim
                 e = r - d  # the ghost's depth
                 l1 = max(e, lmin)
-                if npts == 1:
+                if npts == 1 and l1 == e:  # the mirror point, eq. 52
+                    target[g] = 2.0 * ub - phi0
+                elif npts == 1:
                     target[g] = ub + e / l1 * (ub - phi0)
                 else:  # Lagrange through (0, u_IB), (l1, phi_0), (l2, phi_1), at -e
                     l2 = l1 + hstep
@@ -266,12 +268,12 @@ class GhostCell(ForcingScheme):
         g = self.grid
         self.solid = solid
         shape = np.array(g.shape, np.int64)
+        k = self._npts()
         args = (state.position, state.radius, origin, np.array(g.spacing), np.array(g.periodic),
                 np.array(g.cells), shape, solid.rstart, solid.runs, self.params.layers,
-                self._lmin(), self._npts())
+                self._lmin(), k)
         take = self.work.take
         self.inside = take("inside", (solid.runs.shape[0], 2), np.int64)
-        k = self._npts()
         z1i, z3, z8i, z1b = (np.zeros(0, np.int64), np.zeros((0, 3)),
                              np.zeros((0, 8 * k), np.int64), np.zeros((0, k), np.uint8))
         counts = build_ghosts(*args, True, z1i, self.inside, z1i, z3, z8i, z3, z1b)

@@ -30,9 +30,9 @@ def build_ghosts(position, radius, origin, spacing, periodic, cells, shape, rsta
     """Per run, the interval of its nodes inside the sphere (``inside[q]``: first, one past the
     last); the ghost nodes among them, particles in parallel. With count_only the number of
     ghost nodes per particle and component is returned, else the ghost arrays are filled from
-    ``gstart[3 p + c]`` (flat node index, position relative to the centre, the mirror point's
-    trilinear stencil: 8 flat indices, the fractions t per axis, a bit per stencil node that lies
-    inside the body or outside the domain)."""
+    ``gstart[3 p + c]`` (flat node index, position relative to the centre, and per image point
+    k < npts the trilinear stencil in slot k: 8 flat indices, the fractions t per axis, a bit per
+    stencil node that lies inside the body or outside the domain)."""
     counts = np.zeros(3 * position.shape[0], dtype=np.int64)
     for p in prange(position.shape[0]):
         for c in range(3):
