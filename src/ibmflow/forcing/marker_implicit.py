@@ -6,6 +6,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ibmflow.fluid.mixed import MixedResponse
+from ibmflow.fluid.operators import fill_ghosts
 from ibmflow.forcing.kernels import SUPPORT
 from ibmflow.forcing.marker_solve import marker_preconditioner, spread_boxes
 from ibmflow.forcing.markers import interp_component
@@ -23,6 +25,18 @@ STALLED = 6
 # rest the loads' free flight (adhesion) dominates b and the flow there is 1e-3 of it, a
 # reference no solve meets to 1e-3 (a resting suspension failed at 0.5, slip 0.06 um/s)
 SPEED_FLOOR = 1e-3
+
+
+def _mixed(df, fl, g):
+    """The fused response of ``fluid/mixed.py`` where the grid allows it (x, y periodic, walls
+    normal to z), built once; None elsewhere (the solves one by one)."""
+    if not MixedResponse.applies(g):
+        return None
+    m = getattr(df, "_mixed_response", None)
+    if m is None:
+        held = fl.drive.axis if fl.drive.kind == "bulk_velocity" else -1
+        m = df._mixed_response = MixedResponse(g, fl.poisson.workers, held)
+    return m
 
 
 def apply_implicit(df, fields, state, adt, groups):
@@ -98,6 +112,8 @@ def apply_implicit(df, fields, state, adt, groups):
         out = np.zeros((nm, 3))
         col = np.zeros(nm)
         for c in range(3):
+            if not np.any(rv[:, c]):  # e.g. a rigid pattern's zero component
+                continue
             col[:] = 0.0
             marker_preconditioner(np.ascontiguousarray(rv[:, c]), c, df.mk_start,
                                   df.LOC, df.W, df.dims, nx, scale,
@@ -138,11 +154,18 @@ def apply_implicit(df, fields, state, adt, groups):
                                 0.0)
 
     col = np.empty(nm)
+    mixed = _mixed(df, fl, g)
+    zero_walls = np.zeros((3, 2, 3))
+    per = np.array(g.periodic)
+
+    def fill(f, c):
+        fill_ghosts(f, c, per, zero_walls)
 
     def apply_a(d):
         # S P H^-1 P S^T d: spread, its divergence-free part, the implicit viscous
         # response, the divergence-free part of that at the markers; the field returned
-        # (H^-1 P S^T d) is what the step's own projection then makes divergence-free
+        # (H^-1 P S^T d, as modes where the response is fused) is what the step's own
+        # projection then makes divergence-free
         bufs = []
         for c in range(3):
             buf = np.zeros_like(fields[c])
@@ -151,10 +174,14 @@ def apply_implicit(df, fields, state, adt, groups):
                 spread_boxes(buf, c, members, df.mk_start, df.LOC, df.W, df.GMAP,
                              df.dims, nx, vals, threads)
             bufs.append(buf)
-        bufs = list(fl.project_copy(bufs, homogeneous=True))
-        for c in range(3):
-            fl.helmholtz_inverse(c, bufs[c], cn)
-        seen = fl.project_copy(bufs, homogeneous=True)
+        if mixed is not None:
+            bufs, seen = mixed.response(mixed.forward(bufs), cn)
+            seen = mixed.inverse(seen, fill)
+        else:
+            bufs = list(fl.project_copy(bufs, homogeneous=True))
+            for c in range(3):
+                fl.helmholtz_inverse(c, bufs[c], cn)
+            seen = fl.project_copy(bufs, homogeneous=True)
         q = np.empty((nm, 3))
         for c in range(3):
             interp_component(seen[c], c, df.IDX, df.W, nx, ok[:, c], col)
@@ -162,6 +189,9 @@ def apply_implicit(df, fields, state, adt, groups):
         if motion is not None:
             q += np.where(ok, rigid(d), 0.0)
         return q, bufs
+
+    def fields_of(F):
+        return mixed.inverse(F, fill) if mixed is not None else F
 
     b = np.empty((nm, 3))
     # the constraint holds after the step's projection: S P (u* + H^-1 P S^T x) = U_d
@@ -186,13 +216,11 @@ def apply_implicit(df, fields, state, adt, groups):
     x = np.where(ok, warm * df._X[k], 0.0)
     if rigid_start is not None and bb > 0.0:
         x = rigid_start(x)
-    Y = [np.zeros_like(f) for f in fields]
+    Y = None  # H^-1 P S^T x, summed over the iterations (modes where the response is fused)
     r = b.copy()
     if (warm != 0.0 or rigid_start is not None) and bb > 0.0:
-        qq, F = apply_a(x)
+        qq, Y = apply_a(x)
         r -= qq
-        for Yc, Fc in zip(Y, F):
-            Yc += Fc
     z = precond(r)
     d = z.copy()
     rr = dot(r, r)
@@ -209,8 +237,11 @@ def apply_implicit(df, fields, state, adt, groups):
             break
         alpha = rz / dq
         x += alpha * d
-        for Yc, Fc in zip(Y, F):
-            Yc += alpha * Fc
+        if Y is None:
+            Y = [alpha * Fc for Fc in F]
+        else:
+            for Yc, Fc in zip(Y, F):
+                Yc += alpha * Fc
         r_old = r.copy()
         r -= alpha * qq
         z = precond(r)
@@ -227,8 +258,9 @@ def apply_implicit(df, fields, state, adt, groups):
         Y = apply_a(x)[1]
     res = (rr / bb) ** 0.5 if bb > 0.0 else 0.0
     df.step_residual = max(df.step_residual, res) if k > 0 else res
-    for f, Yc in zip(fields, Y):
-        f += Yc
+    if Y is not None:
+        for f, Yc in zip(fields, fields_of(Y)):
+            f += Yc
     df._X[k] = x
     df._X_adt[k] = adt
     df._to_walls(x)
