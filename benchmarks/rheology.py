@@ -10,7 +10,7 @@ would take. Run it on a quiet machine, one process at a time:
 
     python benchmarks/rheology.py [--cells 120] [--steps 5] [--rates 2500,100] [--threads 1,2]
         [--forcing volume_fraction] [--viscous explicit] [--dt-factor F]
-        [--viscous-tolerance T] [--scheme euler]
+        [--viscous-tolerance T] [--scheme euler] [--preconditioner reference]
 
 With ``--viscous crank_nicolson --forcing direct_forcing`` the step may pass the explicit viscous
 limit: ``dt: auto`` then sets it (advective CFL, the particles' surface speed), or
@@ -49,7 +49,8 @@ SCENE = {
 
 
 def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscous: str = "explicit",
-         factor: float = 0.0, tolerance: float = 0.0, scheme: str = "rk3") -> dict:
+         factor: float = 0.0, tolerance: float = 0.0, scheme: str = "rk3",
+         preconditioner: str = "") -> dict:
     import copy
 
     from ibmflow.config.loader import load_scene
@@ -63,6 +64,8 @@ def _one(cells: int, rate: float, steps: int, threads: int, forcing: str, viscou
     data["forcing"] = {"kind": forcing}
     if tolerance > 0:
         data["forcing"]["viscous_tolerance"] = tolerance
+    if preconditioner:
+        data["forcing"]["viscous_preconditioner"] = preconditioner
     data["time"]["steps"] = steps + 2
     data["time"]["viscous"] = viscous
     data["time"]["scheme"] = scheme
@@ -101,12 +104,14 @@ def main() -> None:
                     help="direct_forcing's viscous_tolerance (default: the scheme's)")
     ap.add_argument("--scheme", default="rk3", choices=["rk3", "euler"],
                     help="time.scheme (euler: one implicit stage per step)")
+    ap.add_argument("--preconditioner", default="", choices=["", "per_particle", "reference"],
+                    help="direct_forcing's viscous_preconditioner (default: the scheme's)")
     ap.add_argument("--child", nargs=3, metavar=("RATE", "THREADS", "FORCING"),
                     help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:  # one configuration per process: the thread count is set before numba starts
         r = _one(a.cells, float(a.child[0]), a.steps, int(a.child[1]), a.child[2], a.viscous,
-                 a.dt_factor, a.viscous_tolerance, a.scheme)
+                 a.dt_factor, a.viscous_tolerance, a.scheme, a.preconditioner)
         print(json.dumps(r))
         return
     print(f"seed rheology, dispersed (400 spheres, phi 0.121), {a.cells}^3 cells, "
@@ -117,8 +122,9 @@ def main() -> None:
             out = subprocess.run([sys.executable, __file__, "--cells", str(a.cells), "--steps",
                                   str(a.steps), "--viscous", a.viscous, "--dt-factor",
                                   str(a.dt_factor), "--viscous-tolerance",
-                                  str(a.viscous_tolerance), "--scheme", a.scheme, "--child", str(rate), str(threads),
-                                  a.forcing],
+                                  str(a.viscous_tolerance), "--scheme", a.scheme,
+                                  "--preconditioner", a.preconditioner, "--child", str(rate),
+                                  str(threads), a.forcing],
                                  capture_output=True, text=True, env=env)
             if out.returncode != 0:
                 print(f"  {rate:g} 1/s, {threads} thread(s): failed: {out.stderr.strip()[-300:]}")

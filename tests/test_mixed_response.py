@@ -1,6 +1,5 @@
 """The fused response P (1 - cn L)^-1 P of ``fluid/mixed.py`` is the operator the solves give
-one by one (``FluidSolver.project_copy``, ``helmholtz_inverse``), to round-off, and the marker
-system inside the implicit viscous solve gives the same answer with either."""
+one by one (``FluidSolver.project_copy``, ``helmholtz_inverse``), to round-off."""
 
 from __future__ import annotations
 

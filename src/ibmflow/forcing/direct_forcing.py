@@ -67,6 +67,13 @@ class DirectForcing(ForcingScheme):
             1e-3, description="cg with an implicit time.viscous: relative residual of the "
                               "marker velocities in the system coupled through the implicit "
                               "viscous solve (each iteration one Helmholtz solve)")
+        viscous_preconditioner: Literal["per_particle", "reference"] = Field(
+            "per_particle", description="cg with an implicit time.viscous: per_particle "
+                                        "solves each particle's marker system in its box; "
+                                        "reference applies one sphere's dense least-squares "
+                                        "commutator to every particle, where all have one "
+                                        "radius (cheaper per iteration, for loose "
+                                        "viscous_tolerance such as 1e-2; docs/forcing.md)")
         max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
             10, description="cg: iterations per particle, component and stage at most (the "
                             "solve goes on from the last step's solution, so a steady state "

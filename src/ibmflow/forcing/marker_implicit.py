@@ -3,12 +3,15 @@ crank_nicolson or backward_euler with ``solver: cg``): one call per stage."""
 
 from __future__ import annotations
 
+import warnings
+
 import numba
 import numpy as np
 
 from ibmflow.fluid.mixed import MixedResponse
 from ibmflow.fluid.operators import fill_ghosts
-from ibmflow.forcing.kernels import SUPPORT
+from ibmflow.forcing.kernels import KERNELS, SUPPORT
+from ibmflow.forcing.marker_reference import ReferencePreconditioner
 from ibmflow.forcing.marker_solve import marker_preconditioner, spread_boxes
 from ibmflow.forcing.markers import interp_component
 
@@ -37,6 +40,21 @@ def _mixed(df, fl, g):
         held = fl.drive.axis if fl.drive.kind == "bulk_velocity" else -1
         m = df._mixed_response = MixedResponse(g, fl.poisson.workers, held)
     return m
+
+
+def _reference(df):
+    """``viscous_preconditioner: reference`` where every particle has the same markers; else
+    None (each particle's own, with a warning once)."""
+    if not ReferencePreconditioner.fits(df.mk_start, df.mk_r):
+        if not getattr(df, "_reference_warned", False):
+            warnings.warn("forcing.viscous_preconditioner: reference needs one radius for all "
+                          "particles; each particle's own preconditioner is used", stacklevel=3)
+            df._reference_warned = True
+        return None
+    ref = getattr(df, "_reference_preconditioner", None)
+    if ref is None:
+        ref = df._reference_preconditioner = ReferencePreconditioner()
+    return ref
 
 
 def apply_implicit(df, fields, state, adt, groups):
@@ -123,6 +141,14 @@ def apply_implicit(df, fields, state, adt, groups):
         return out
 
     precond = precond_particles
+    if df.params.viscous_preconditioner == "reference":
+        ref = _reference(df)
+        if ref is not None:
+            mats = ref.matrices(df, cn, KERNELS[df.params.kernel])
+
+            def precond(rv):
+                return ref.apply(mats, rv, n, ok)
+
     rigid_start = None
     if motion is not None and np.any(motion.C):
         # the rigid term in the preconditioner too, per body by Woodbury:
