@@ -9,10 +9,12 @@
 # Crank–Nicolson: with the step varying, Crank–Nicolson's alternating modes grew at the walls
 # (docs/forcing.md); backward Euler damps them, at about 1 % in mu_r at CFL 0.5. Two stages: rest with the walls still (5 us, or until the spheres are still),
 # then shear for a strain of 0.5 (the window: the second half). Reports mu_r = <tau_wall> /
-# (mu gamma) with its spread, Krieger–Dougherty at phi and the energy budget. Cost on 2 cores
-# (benchmarks/rheology.py, docs/forcing.md): at 120^3 about 23 s per step of 3.2 us, about
-# 50 minutes per unit strain; at 5 cells per diameter, --set 'domain.cells=[60,60,60]', 35
-# steps and about a minute for the whole run:
+# (mu gamma) with its spread, Krieger–Dougherty at phi and the energy budget. The marker solve
+# takes one sphere's dense preconditioner for all (viscous_preconditioner: reference) to a
+# relative residual of 1e-2: mu_r within 0.2-0.5 % of the 1e-3 solve, 2-4 times cheaper
+# (docs/forcing.md, "The seed's dispersed case in minutes"). Cost on 2 cores: at 120^3 about
+# 1 s per step of 3.4 us, a strain of 2 at 2500 1/s in 4 minutes; at 5 cells per diameter,
+# --set 'domain.cells=[60,60,60]', about a minute for the whole run:
 #   ibmflow run examples/seed_rheology.yaml --set 'domain.cells=[60,60,60]'
 # studies/seed_rheology.yaml sweeps shear rate and suspension.
 name: seed_rheology
@@ -35,7 +37,8 @@ dem: {max_substeps: 1000000}
 # markers retracted 0.4 h, not the default 0.35 h: the observable is the spheres' stresslet, and at
 # 10 cells per diameter 0.4 h cuts its error from 6.8 % to 4.0 % of mu_r - 1 (docs/forcing.md,
 # "Marker retraction")
-forcing: {kind: direct_forcing, solver: cg, retraction: 0.4}
+forcing: {kind: direct_forcing, solver: cg, retraction: 0.4, viscous_preconditioner: reference,
+          viscous_tolerance: 1.0e-2}
 time: {dt: auto, cfl: 0.9, viscous: backward_euler, scheme: euler}
 stages:
   - name: rest  # 5 us: the figures of docs/forcing.md were measured so (longer rests run too)
