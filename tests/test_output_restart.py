@@ -224,3 +224,15 @@ def test_an_interrupt_saves_a_checkpoint_and_restarts_bitwise(tmp_path, example,
     final = ck.checkpoint_name(5000)
     assert_bitwise(uninterrupted / "checkpoints" / final, cut / "checkpoints" / final)
     assert (uninterrupted / "timeseries.csv").read_text() == (cut / "timeseries.csv").read_text()
+
+
+def test_suspension_past_the_viscous_limit_restarts_bitwise(tmp_path, example):
+    """The seed's rheology example cut to 8 spheres at 3 cells per diameter: direct forcing
+    inside the implicit viscous solve, the fused response (x, y periodic, walls along z) and
+    the reference preconditioner, rebuilt from the binned cn after the restart, across the
+    rest and shear stages; killed and restarted, it matches the uninterrupted run bit for bit."""
+    scene = [example("seed_rheology.yaml"), "--set", "domain.cells=[36,36,36]",
+             "--set", "particles.groups.0.count=8", "--set", "stages.0.duration=10 us",
+             "--set", "stages.0.until=null", "--set", "stages.1.duration=1 ms",
+             "--set", "averaging.fraction=0.5"]
+    run_killed_and_restarted(tmp_path, scene, steps=60, every=10, kill_at=20, particles=True)
