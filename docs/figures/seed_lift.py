@@ -56,7 +56,7 @@ def main(out: str, *tables: str) -> None:
         ax.set_title(f"Re = {re} (u_max, D_h); grey: the seed's z_eq/h", fontsize=9)
         ax.set_xlabel("z/h")
         ax.set_ylabel("f_L = F_L D_h² / (ρ u_max² d⁴)")
-        ax.set_xlim(0.25, 0.85)
+        ax.set_xlim(0.15, 0.85)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
