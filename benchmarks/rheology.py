@@ -15,7 +15,9 @@ would take. Run it on a quiet machine, one process at a time:
 With ``--viscous crank_nicolson --forcing direct_forcing`` the step may pass the explicit viscous
 limit: ``dt: auto`` then sets it (advective CFL, the particles' surface speed), or
 ``--dt-factor F`` sets F times the explicit limit; ``--scheme euler`` takes one implicit stage
-per step instead of RK3's three.
+per step instead of RK3's three. The settings of examples/seed_rheology.yaml's marker solve:
+``--viscous-tolerance 1e-2 --preconditioner reference`` (docs/forcing.md, "The seed's
+dispersed case in minutes").
 """
 
 from __future__ import annotations
