@@ -33,11 +33,11 @@ SPEED_FLOOR = 1e-3
 def _mixed(df, fl, g):
     """The fused response of ``fluid/mixed.py`` where the grid allows it (x, y periodic, walls
     normal to z), built once; None elsewhere (the solves one by one)."""
-    if not MixedResponse.applies(g):
+    held = fl.drive.axis if fl.drive.kind == "bulk_velocity" else -1
+    if not MixedResponse.applies(g) or held == 2:
         return None
     m = getattr(df, "_mixed_response", None)
     if m is None:
-        held = fl.drive.axis if fl.drive.kind == "bulk_velocity" else -1
         m = df._mixed_response = MixedResponse(g, fl.poisson.workers, held)
     return m
 
