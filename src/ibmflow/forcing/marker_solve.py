@@ -197,10 +197,6 @@ def _precondition(bvec, c, p, mk_start, LOC, W, d0, d1, d2, nx, scale, tol, maxi
         dg[k] = 1.0 / dd if dd > 0.0 else 0.0
         r[k] = bvec[n0 + k] if dd > 0.0 else 0.0
         bb += r[k] * r[k]
-    if bb == 0.0:  # a linear map of zero
-        for k in range(nl):
-            out[n0 + k] = 0.0
-        return
     box_pcg(x, r, dg, bb, rows, wab, iz, wz, nl, sc, tol, maxit, scr, d, q, z, lo, hi)
     if lsc:
         for k in range(nl):  # the middle: (dV/h^3) S H S^T x
