@@ -85,11 +85,13 @@ def run_time(summary: dict) -> float:
 
 def run_case(scene: str, sets: list[str], folder: Path, threads: int, timeout: float | None,
              stop=None, extra: list[str] = ()) -> CaseResult:
-    """``ibmflow run scene --set ...`` in ``folder`` (log.txt there) and what came of it."""
+    """``ibmflow run scene --set ...`` in ``folder`` and what came of it. log.txt there holds the
+    command and the run's output: its progress lines as the scene sets them (by default one every
+    10 s once a run takes over 3 s), so that a long run in a study can be followed."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "ibmflow", "run", scene, "--out", str(folder), "--quiet",
-           "--progress", "0", "--threads", str(threads), *extra]
+           "--threads", str(threads), *extra]
     for s in sets:
         cmd += ["--set", s]
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
