@@ -25,7 +25,8 @@ from ibmflow.forcing.base import CouplingParams, ForcingScheme
 from ibmflow.forcing.kernels import KERNELS, SUPPORT
 from ibmflow.forcing.marker_implicit import apply_implicit
 from ibmflow.forcing.marker_solve import force_markers_cg
-from ibmflow.forcing.markers import force_markers, marker_stencils, sphere_markers
+from ibmflow.forcing.markers import (contact_zone, force_markers, marker_stencils,
+                                     sphere_markers)
 
 # implicit solve: a marker system left above this relative residual has failed (it stops the run)
 MARKER_FAILURE = 0.1
@@ -98,6 +99,12 @@ class DirectForcing(ForcingScheme):
                            "rolling resistance, which hold a sphere from three points "
                            "(docs/forcing.md, 'Which touching particles are rigid'); 1: "
                            "every connected set")
+        contact_zone: Annotated[float, Field(ge=0.0, le=4.0)] = Field(
+            0.0, description="cg with an implicit time.viscous: markers closer than this many "
+                             "grid spacings to another particle's surface (not of their own "
+                             "body) are left out of the marker system, so that nearly touching "
+                             "particles are not held together by the grid nodes their kernels "
+                             "share (docs/forcing.md, 'Near contact'); 0: every marker")
         marker_spacing: Annotated[float, Field(gt=0.3, le=2.0)] = Field(
             1.0, description="marker spacing on the surface in grid spacings")
 
@@ -118,6 +125,11 @@ class DirectForcing(ForcingScheme):
                 errors.append(("forcing.contact_bodies", "touching particles are one body only "
                                "in the marker solve inside the implicit viscous step with a DEM; "
                                "it needs " + ", ".join(missing) + "; unset it or add them"))
+        if params.contact_zone > 0.0 and (params.solver != "cg"
+                                          or scene.time.viscous == "explicit"):
+            errors.append(("forcing.contact_zone", "markers are left out only of the marker "
+                           "system inside the implicit viscous step (solver: cg and time.viscous "
+                           "crank_nicolson or backward_euler); set it to 0 or use them"))
         if params.body_core != 1 and params.contact_bodies is None:
             errors.append(("forcing.body_core", f"{params.body_core} neighbours make a body "
                            "only with forcing.contact_bodies (the gap below which particles "
@@ -138,6 +150,8 @@ class DirectForcing(ForcingScheme):
         self.last_iterations = 0  # cg: the most iterations any particle needed, last stage
         self._stage, self._adt = 0, 0.0
         self._pending = None
+        # (marker, particle): markers near another particle's surface (``contact_zone``)
+        self.zone = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self.wall_impulse = np.zeros((3, 2, 3))  # the images' impulse on the walls (_to_walls)
         # Crank–Nicolson: (V, W, M^-1 per axis, I^-1), the particles' velocities before this
         # stage's impulse and their mobilities (rho_f over mass), set by the coupling per stage
@@ -169,6 +183,9 @@ class DirectForcing(ForcingScheme):
                         np.array(g.periodic), np.array(g.cells), KERNELS[self.params.kernel], B,
                         self.IDX, self.W, self.LOC, self.GMAP, self.IMG,
                         self.params.wall_nodes == "reflect")
+        self.zone = contact_zone(state.position, state.radius, self.mk_start, self.mk_dir,
+                                 self.mk_r, g.lengths, g.periodic,
+                                 self.params.contact_zone * min(g.spacing))
         # the interpolation's constant part at walls: sum W u + AFF is the velocity at a marker
         self.AFF[...] = self._image_factor() * np.einsum("lcas,asc->lc", self.IMG,
                                                          g.wall_velocity)

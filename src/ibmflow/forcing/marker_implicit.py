@@ -97,6 +97,10 @@ def apply_implicit(df, fields, state, adt, groups):
     ok = np.stack([np.all(np.any((df.IDX[:, c] >= 0) & (df.W[:, c] != 0.0), axis=2),
                           axis=1) for c in range(3)], axis=1)
     motion = df.stage_motion  # per rigid body (``ibmflow.forcing.bodies``)
+    zm, zq = df.zone
+    if zm.size:  # near another body's surface: out of the system (``contact_zone``)
+        lab = motion.label if motion is not None else np.arange(n)
+        ok[zm[lab[owner[zm]] != lab[zq]]] = False
     if motion is None:
         body, rb, nb = owner, rvec, n
         target = state.velocity[owner] + np.cross(state.angular_velocity[owner], rvec)
@@ -138,7 +142,7 @@ def apply_implicit(df, fields, state, adt, groups):
                                   PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, coef,
                                   cn > 0.0, col, threads)
             out[:, c] = col
-        return out
+        return np.where(ok, out, 0.0)
 
     precond = precond_particles
     if df.params.viscous_preconditioner == "reference":

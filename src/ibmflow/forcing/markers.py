@@ -214,3 +214,32 @@ def interp_component(f, c, IDX, W, nx, ok, out):
     for l in prange(out.shape[0]):
         out[l] = _interp(f, IDX[l, c, 0], IDX[l, c, 1], IDX[l, c, 2], W[l, c, 0], W[l, c, 1],
                          W[l, c, 2], nx) if ok[l] else 0.0
+
+
+def contact_zone(position, radius, mk_start, mk_dir, mk_r, lengths, periodic, width):
+    """The markers that lie within ``width`` of another particle's surface, as (marker, that
+    particle) pairs: where two particles nearly touch, their markers' kernels share grid nodes."""
+    n = len(radius)
+    none = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    if n < 2 or width <= 0.0:
+        return none
+    from scipy.spatial import cKDTree
+
+    L, per = np.asarray(lengths, float), np.asarray(periodic, bool)
+    # a periodic axis wraps; any other axis gets a period no pair can span
+    pts = np.where(per, np.mod(position, L), position - position.min(axis=0))
+    box = np.where(per, L, 4.0 * (np.ptp(position, axis=0) + L))
+    pairs = cKDTree(pts, boxsize=box).query_pairs(2.0 * radius.max() + width,
+                                                  output_type="ndarray")
+    if not len(pairs):
+        return none
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    sep = position[a] - position[b]
+    sep -= np.where(per, L * np.round(sep / L), 0.0)
+    cnt = mk_start[a + 1] - mk_start[a]
+    rows = np.repeat(np.arange(len(a)), cnt)
+    m = np.repeat(mk_start[a], cnt) + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    d = sep[rows] + mk_r[m, None] * mk_dir[m]
+    hit = np.einsum("ij,ij->i", d, d) < (radius[b[rows]] + width) ** 2
+    return m[hit], b[rows[hit]]
