@@ -97,10 +97,12 @@ def apply_implicit(df, fields, state, adt, groups):
     ok = np.stack([np.all(np.any((df.IDX[:, c] >= 0) & (df.W[:, c] != 0.0), axis=2),
                           axis=1) for c in range(3)], axis=1)
     motion = df.stage_motion  # per rigid body (``ibmflow.forcing.bodies``)
+    out_zone = np.zeros(nm, bool)  # near another body's surface: out (``contact_zone``)
     zm, zq = df.zone
-    if zm.size:  # near another body's surface: out of the system (``contact_zone``)
+    if zm.size:
         lab = motion.label if motion is not None else np.arange(n)
-        ok[zm[lab[owner[zm]] != lab[zq]]] = False
+        out_zone[zm[lab[owner[zm]] != lab[zq]]] = True
+        ok &= ~out_zone[:, None]
     if motion is None:
         body, rb, nb = owner, rvec, n
         target = state.velocity[owner] + np.cross(state.angular_velocity[owner], rvec)
@@ -126,39 +128,59 @@ def apply_implicit(df, fields, state, adt, groups):
     coef = np.array([cn / sp**2 for sp in g.spacing])
     threads = numba.get_num_threads()
 
-    def precond_particles(rv):
+    def own_systems(rv, start, LOC, W, sc):
         # per particle, the least-squares commutator M_p^-1 (dV/h^3) S_p H S_p^T M_p^-1
         # (H = 1 - cn L in the particle's box; M_p = (dV/h^3) S_p S_p^T its own marker
         # system, the operator at cn = 0 without the rigid term, solved inexactly in the
         # box: flexible CG); at cn = 0, M_p^-1
-        out = np.zeros((nm, 3))
-        col = np.zeros(nm)
+        out = np.zeros_like(rv)
+        col = np.zeros(len(rv))
         for c in range(3):
             if not np.any(rv[:, c]):  # e.g. a rigid pattern's zero component
                 continue
             col[:] = 0.0
-            marker_preconditioner(np.ascontiguousarray(rv[:, c]), c, df.mk_start,
-                                  df.LOC, df.W, df.dims, nx, scale,
-                                  PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS, coef,
-                                  cn > 0.0, col, threads)
+            marker_preconditioner(np.ascontiguousarray(rv[:, c]), c, start, LOC, W, df.dims,
+                                  nx, sc, PRECONDITIONER_TOLERANCE, PRECONDITIONER_ITERATIONS,
+                                  coef, cn > 0.0, col, threads)
             out[:, c] = col
-        return np.where(ok, out, 0.0)
+        return out
 
-    precond = precond_particles
+    def precond_all(rv):
+        return np.where(ok, own_systems(rv, df.mk_start, df.LOC, df.W, scale), 0.0)
+
+    base = precond_all
     if df.params.viscous_preconditioner == "reference":
         ref = _reference(df)
         if ref is not None:
             mats = ref.matrices(df, cn, KERNELS[df.params.kernel])
 
-            def precond(rv):
+            def base(rv):
                 return ref.apply(mats, rv, n, ok)
+
+    cut = np.unique(owner[out_zone])  # particles with markers out of the system
+    if cut.size:
+        # their own systems on the markers kept, the others' as chosen: a whole sphere's
+        # preconditioner is a poor inverse for a cut one (a resting aggregate's solve
+        # stalled at 0.54 with the reference preconditioner, 12 particles cut)
+        sel = np.flatnonzero(~out_zone & np.isin(owner, cut))
+        sub = (np.concatenate([[0], np.cumsum(np.bincount(owner[sel], minlength=n)[cut])]),
+               np.ascontiguousarray(df.LOC[sel]), np.ascontiguousarray(df.W[sel]), scale[sel])
+        whole_base = base
+
+        def base(rv):
+            out = whole_base(rv)
+            out[owner_cut] = 0.0
+            out[sel] = own_systems(np.ascontiguousarray(rv[sel]), *sub)
+            return out
+
+        owner_cut = np.isin(owner, cut)
+    precond = base
 
     rigid_start = None
     if motion is not None and np.any(motion.C):
         # the rigid term in the preconditioner too, per body by Woodbury:
         # (M + R^T C R)^-1 = M^-1 - Z C (1 + G C)^-1 R M^-1, Z = M^-1 R^T, G = R Z (6 x 6),
         # C the mobilities; Z from the six rigid motions of every body at once
-        base = precond
         C = motion.C
         Z = []
         for e in np.eye(3):
