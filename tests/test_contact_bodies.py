@@ -11,6 +11,7 @@ from ibmflow.config.loader import load_scene
 from ibmflow.guard import InstabilityError
 from ibmflow.forcing.bodies import body_sums, body_velocities, find_bodies, member_velocities
 from ibmflow.simulation import Simulation
+from seed_glass import SEED_CONTACTS, SEED_FLUID
 
 R = 0.5e-6
 
@@ -94,15 +95,11 @@ def _pair_scene(tmp_path, bodies):
         f["position"] = np.array([[1.5e-6, 2e-6, 2e-6], [2.5e-6 - 2e-9, 2e-6, 2e-6]] + far)
         f["radius"] = np.full(6, R)
     d = {"domain": {"lengths": ["4 um"] * 3, "cells": 20},
-         "fluid": {"density": "0.996 g/cm^3", "viscosity": "8.5 mPa s"},
+         "fluid": SEED_FLUID,
          "particles": {"groups": [{"kind": "aggregate", "packing": str(packing),
                                    "outer_diameter": "1.99 um", "density": "2.5 g/cm^3",
                                    "overlap_tolerance": "3 nm"}]},
-         "interactions": [
-             {"kind": "spring_dashpot", "normal_stiffness": "1 N/m", "restitution": 0.9,
-              "friction": 0.3},
-             {"kind": "van_der_waals", "hamaker": 1e-22, "cutoff": "0.4 nm",
-              "outer_range": "20 nm"}],
+         "interactions": SEED_CONTACTS,
          "dem": {"max_substeps": 10**6},
          "forcing": {"kind": "direct_forcing", "solver": "cg", "retraction": 0.4,
                      "contact_bodies": 0.01 if bodies else None},

@@ -11,6 +11,7 @@ import pytest
 from ibmflow.config.loader import load_scene
 from ibmflow.forcing.markers import contact_zone, sphere_markers
 from ibmflow.simulation import Simulation
+from seed_glass import SEED_CONTACTS, SEED_FLUID
 
 R = 0.5e-6
 
@@ -56,13 +57,9 @@ def _pair_in_shear(cells: int, zone: float, ms: float):
     d = {"domain": {"lengths": ["6 um"] * 3, "cells": cells,
                     "boundaries": {"z": {"kind": "wall", "low": {"velocity": ["-7.5 mm/s", 0, 0]},
                                          "high": {"velocity": ["7.5 mm/s", 0, 0]}}}},
-         "fluid": {"density": "0.996 g/cm^3", "viscosity": "8.5 mPa s"},
+         "fluid": SEED_FLUID,
          "particles": {"groups": [{"kind": "list", "items": item}]},
-         "interactions": [
-             {"kind": "spring_dashpot", "normal_stiffness": "1 N/m", "restitution": 0.9,
-              "friction": 0.3},
-             {"kind": "van_der_waals", "hamaker": 1e-22, "cutoff": "0.4 nm",
-              "outer_range": "20 nm"}],
+         "interactions": SEED_CONTACTS,
          "dem": {"max_substeps": 10**6},
          "forcing": {"kind": "direct_forcing", "solver": "cg", "retraction": 0.4,
                      "viscous_tolerance": 1e-2, "viscous_preconditioner": "reference",
