@@ -82,6 +82,12 @@ class DirectForcing(ForcingScheme):
         viscous_max_iterations: Annotated[int, Field(ge=1, le=500)] = Field(
             50, description="cg with an implicit time.viscous: iterations of the system "
                             "coupled through the implicit viscous solve per stage at most")
+        viscous_stall: Annotated[int, Field(ge=1, le=500)] = Field(
+            6, description="cg with an implicit time.viscous: the solve stops after this many "
+                           "iterations without a smaller residual (a crowded suspension's "
+                           "levels off near 1e-3 and then wanders; a large rigid body's "
+                           "plateaus for tens of iterations before it falls again: "
+                           "docs/forcing.md, 'The aggregates at 10 cells per diameter')")
         iterations: Annotated[int, Field(ge=1, le=20)] = Field(
             2, description="passes: multi-direct forcing passes per stage (Luo 2007, Breugem 2012)")
         contact_bodies: Annotated[float, Field(ge=0.0, le=0.1)] | None = Field(

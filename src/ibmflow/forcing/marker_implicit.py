@@ -20,9 +20,6 @@ from ibmflow.forcing.markers import interp_component
 # iterations
 PRECONDITIONER_TOLERANCE = 1e-1
 PRECONDITIONER_ITERATIONS = 16
-# it stops when this many iterations brought no smaller residual (a crowded suspension's
-# residual levels off near 1e-3 and then wanders: docs/forcing.md)
-STALLED = 6
 # the flow's velocities at the markers, the reference of the relative residual, count no
 # smaller than this fraction of the scene's largest imposed speed (``speed_scale``): at
 # rest the loads' free flight (adhesion) dominates b and the flow there is 1e-3 of it, a
@@ -282,7 +279,7 @@ def apply_implicit(df, fields, state, adt, groups):
     best = (rr, x.copy())
     best_it = 0
     while (rr > tol2 * bb and rz > 0.0 and it < df.params.viscous_max_iterations
-           and it - best_it < STALLED):
+           and it - best_it < df.params.viscous_stall):
         qq, F = apply_a(d)
         dq = dot(d, qq)
         if dq <= 0.0:
