@@ -3,16 +3,17 @@
 # against the shear rate beside Krieger–Dougherty (phi_max 0.63, [eta] 2.5), which the seed's
 # dispersed suspensions met within about 2.5 % at every rate, and the cost of each run.
 # Each run rests (walls still, until the spheres are still) and then shears for a strain of
-# 0.5, the window its second half (examples/seed_rheology.yaml). The seed's aggregates are
-# studies/seed_rheology_aggregates.yaml. On 2 cores, one run at a time: at 8 cells per
-# diameter (set: {domain.cells: [96, 96, 96]}) the ten runs took 1907 s, 55-520 s each; at 10
-# (the example's 120^3) about 20 minutes per run (docs/forcing.md, the seed's dispersed case).
+# 1, the window its second half (examples/seed_rheology.yaml). The seed's aggregates are
+# studies/seed_rheology_aggregates.yaml. At the example's 120^3 (10 cells per diameter) the runs
+# took 2-4 minutes each on 1 thread beside other jobs, 19 minutes at 10 1/s, where the DEM's
+# sub-steps dominate (docs/forcing.md, "Over a strain of 1"); two at a time on 2 cores, the ten
+# in about half an hour. 8 cells per diameter: set: {domain.cells: [96, 96, 96]}.
 #   ibmflow study studies/seed_rheology.yaml --out runs/seed_rheology
 name: seed_rheology_dispersed
 scene: ../examples/seed_rheology.yaml
 constants:
   half_height: "6 um"
-  strain: 0.5
+  strain: 1.0
 vary:
   particles.groups.0.count: [400, 338]
   shear_rate: [10, 100, 500, 1000, 2500]

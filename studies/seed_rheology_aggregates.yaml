@@ -26,6 +26,14 @@ set:
   # only the 3-core of the touching pairs and the spheres it holds are rigid (docs/forcing.md,
   # "Which touching particles are rigid"): the spring-dashpot has no rolling resistance
   forcing.body_core: 3
+  # markers within 1.5 h of another body's surface out of the marker solve: spheres that come
+  # loose separate at the resolved scale instead of being held by the kernel nodes they share
+  # (docs/forcing.md, "Near contact")
+  forcing.contact_zone: 1.5
+  # a resting or slowly turning aggregate's solve plateaus for tens of iterations (docs/forcing.md,
+  # "The aggregates at 10 cells per diameter")
+  forcing.viscous_stall: 40
+  forcing.viscous_max_iterations: 200
 constants:
   half_height: "6 um"
   strain: 0.5

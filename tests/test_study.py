@@ -459,7 +459,7 @@ def test_the_seed_lift_studies_plan_the_seed_s_case(tmp_path, name, grid, search
 
 def test_the_seed_rheology_studies_plan_the_seed_s_case(tmp_path):
     """studies/seed_rheology.yaml: 400 and 338 spheres at 10-2500 1/s, walls at -+gamma H/2
-    (gamma = u_wall / (H/2)), a shear stage of strain 0.5 after the rest; every point's scene
+    (gamma = u_wall / (H/2)), a shear stage of strain 1 after the rest; every point's scene
     valid. The aggregates' study needs its dry packing first and says so, naming the field."""
     from ibmflow.study.config import load_study
     from ibmflow.study.engine import Engine
@@ -476,7 +476,7 @@ def test_the_seed_rheology_studies_plan_the_seed_s_case(tmp_path):
         walls = scene.domain.boundaries.z
         gamma = (walls.high.velocity[0] - walls.low.velocity[0]) / scene.domain.lengths[2]
         assert gamma == pytest.approx(p.params["shear_rate"], rel=1e-12)
-        assert scene.stages[1].duration * gamma == pytest.approx(0.5, rel=1e-12)
+        assert scene.stages[1].duration * gamma == pytest.approx(1.0, rel=1e-12)
         assert scene.particles.groups[0].count == p.params["particles.groups.0.count"]
     path = STUDIES / "seed_rheology_aggregates.yaml"
     study, exprs, constants = load_study(path)
