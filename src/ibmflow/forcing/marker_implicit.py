@@ -164,13 +164,11 @@ def apply_implicit(df, fields, state, adt, groups):
                np.ascontiguousarray(df.LOC[sel]), np.ascontiguousarray(df.W[sel]), scale[sel])
         whole_base = base
 
-        def base(rv):
+        def base(rv):  # the markers left out are zero in whole_base's output already
             out = whole_base(rv)
-            out[owner_cut] = 0.0
             out[sel] = own_systems(np.ascontiguousarray(rv[sel]), *sub)
             return out
 
-        owner_cut = np.isin(owner, cut)
     precond = base
 
     rigid_start = None
