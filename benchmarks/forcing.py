@@ -139,6 +139,29 @@ def many(steps: int, threads: int, schemes=SCHEMES) -> None:
         print(f"  {k:22s} step {med[k] * 1e3:6.0f} ms, overhead {100 * (med[k] / bare - 1):6.1f} % "
               f"({(med[k] - bare) / 400 * 1e6:.0f} us per particle per step; {parts}; "
               f"sum {total * 1e3:.0f} ms)")
+        print(f"  {'':22s} {kept(sim, cells / length)}")
+
+
+def kept(sim, cells_per_m: float) -> str:
+    """How often the geometry is built again (``forcing.geometry_tolerance``) and what a step
+    that builds it costs more (steps with a build forced, interleaved with steps without),
+    per step amortised: the timed steps above may hold none."""
+    cp = sim.forcing
+    tol = cp.built.tolerance
+    cross = float(np.max(np.linalg.norm(cp.state.velocity, axis=1))) * sim.dt * cells_per_m
+    forced, normal = [], []
+    for _ in range(3):
+        for out, stale in ((forced, True), (normal, False)):
+            if stale:
+                cp.built.position = None
+            t0 = time.perf_counter()
+            sim.step()
+            out.append(time.perf_counter() - t0)
+    b = statistics.median(forced) - statistics.median(normal)
+    every = max(1, int(tol / cross)) if cross > 0 and tol > 0 else 1
+    return (f"geometry: a build adds {b * 1e3:.0f} ms to its step; the spheres cross "
+            f"{cross:.1e} cells per step, so at geometry_tolerance {tol:g} it is built every "
+            f"{every} steps, {b / every * 1e3:.1f} ms per step amortised")
 
 
 def main() -> None:

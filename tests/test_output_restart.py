@@ -105,7 +105,8 @@ def test_coupled_restart_is_bitwise(tmp_path, example, kind, density, cells):
              "--set", "averaging.start=0"]
     state = run_killed_and_restarted(tmp_path, scene, steps=150, every=10, kill_at=20,
                                      particles=True)
-    assert {"particles/position", "forcing/hydro_force"} <= set(state)
+    # the positions its geometry was built at: kept across the restart (tests/test_geometry_reuse)
+    assert {"particles/position", "forcing/hydro_force", "forcing/geometry_at"} <= set(state)
 
 
 def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):

@@ -85,11 +85,13 @@ def test_unset_positions_take_the_midpoints_only_where_a_particle_crosses_cells(
                                                                                 staged):
     """Unset, the midpoints are taken in a step where a particle crosses more than
     MIDPOINT_CROSSING = 1e-3 cells (here 0.376 cells at U = 1; geometry in each of the 3 stages),
-    and the step's start otherwise (4e-5 cells at U = 1e-4; one geometry per step); set to
-    midpoint, every step takes them."""
+    and the step's start otherwise (4e-5 cells at U = 1e-4; one geometry per step, with
+    geometry_tolerance 0: tests/test_geometry_reuse.py keeps it); set to midpoint, every step
+    takes them."""
     text = BOX.replace("velocity: [1.0, 0, 0]", f"velocity: [{speed}, 0, 0]")
     for positions, want in ((None, staged), ("midpoint", True)):
-        sets = ["time.end=0.3008"] + ([f"forcing.stage_positions={positions}"] if positions else [])
+        sets = ["time.end=0.3008", "forcing.geometry_tolerance=0"] + (
+            [f"forcing.stage_positions={positions}"] if positions else [])
         sim = Simulation(load_scene(_write(text, tmp_path), sets), 1)
         cp = sim.model.coupling
         calls = []

@@ -44,6 +44,12 @@ class CouplingParams(Model):
                           "explicit diffusion in steps where a particle crosses more than 1e-3 "
                           "cells, start otherwise (docs/forcing.md, 'Answers converged in dt', "
                           "item 5)")
+    geometry_tolerance: Annotated[float, Field(ge=0.0, le=0.01)] = Field(
+        1e-3, description="grid spacings a particle may move before the geometry (covered "
+                          "nodes, fractions, markers or ghost nodes) is built again; 0 builds "
+                          "it every step. A kept geometry lags its particle by at most this, "
+                          "as the step's start positions lag by up to a step's motion below "
+                          "1e-3 cells per step (docs/forcing.md, 'Cost')")
 
 
 class ForcingScheme:
@@ -67,6 +73,9 @@ class ForcingScheme:
     # (Uhlmann 2005): right for schemes that force a thin shell; a scheme that overwrites whole
     # regions of the field (ghost cell) would accumulate pressure there and sets this False
     incremental_pressure = True
+
+    def refresh_walls(self) -> None:
+        """Every step, where the geometry is kept: what in it depends on the walls' speeds."""
 
     @classmethod
     def large_dt_refusal(cls, params) -> str:

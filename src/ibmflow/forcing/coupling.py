@@ -23,6 +23,7 @@ from ibmflow.box import minimum_image, wrap
 from ibmflow.forcing import bodies
 from ibmflow.forcing import geometry as geo
 from ibmflow.forcing import solid
+from ibmflow.forcing.stage_geometry import MIDPOINT_CROSSING, BuiltAt, crossing, stage_times
 from ibmflow.particles.motion import mobility, newton_euler
 from ibmflow.particles.state import FIXED, ParticleState
 from ibmflow.workspace import Workspace
@@ -92,6 +93,9 @@ class ParticleCoupling:
         self._auto_stages = getattr(scheme.params, "stage_positions", None) is None  # unset
         self._p_start = None  # the positions the step started from, while stages move them
         self._dt = 0.0
+        # the geometry kept while no particle moved past the tolerance (``stage_geometry``)
+        self.built = BuiltAt(getattr(scheme.params, "geometry_tolerance", 0.0), self.grid)
+        self._restore_at = None  # from a checkpoint: the positions its geometry was built at
 
     # --- per step --------------------------------------------------------------------------------
     @property
@@ -113,9 +117,18 @@ class ParticleCoupling:
         if staged and self._auto_stages:
             staged = crossing(st.velocity, dt, min(self.grid.spacing)) > MIDPOINT_CROSSING
         self._dt = dt if staged else 0.0
+        restart, self._restore_at = self._restore_at, None
         if self.moving or self._grouped_at is None:  # fixed particles: geometry once
             if not staged or self._inside_prev is None:
-                self._geometry()
+                if restart is not None:  # where the run's geometry was built
+                    self.built.position, self.built.radius = restart, st.radius.copy()
+                if self.built.stale(st):
+                    self._geometry()
+                elif restart is not None:  # kept there: built there again
+                    now, st.position[...] = st.position.copy(), restart
+                    self._geometry()
+                    st.position[...] = now
+        self.scheme.refresh_walls()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
         self._stage_time = 0.0
@@ -135,6 +148,7 @@ class ParticleCoupling:
         if covered or self.solid is None:
             self.solid = solid.SolidRuns(st, self.origin, g, self.B, self._work)
         self.scheme.update_geometry(st, self.origin, self.solid, self.B)
+        self.built.mark(st)
         self._regroup()
 
     def _stage_geometry(self, stage: int) -> None:
@@ -358,6 +372,8 @@ class ParticleCoupling:
              "inside_change_ang": self.inside_change[1].copy()}
         if self._inside_prev is not None:
             d["inside_lin"], d["inside_ang"] = (a.copy() for a in self._inside_prev)
+        if self.built.position is not None:
+            d["geometry_at"] = self.built.position.copy()
         d.update({f"scheme_{k}": v.copy() for k, v in self.scheme.state_dict().items()})
         return d
 
@@ -373,28 +389,8 @@ class ParticleCoupling:
             self.inside_change = (np.array(d["inside_change_lin"]), np.array(d["inside_change_ang"]))
         self._inside_prev = ((np.array(d["inside_lin"]), np.array(d["inside_ang"]))
                              if "inside_lin" in d else None)
+        if "geometry_at" in d and np.shape(d["geometry_at"]) == self.state.position.shape:
+            self._restore_at = np.array(d["geometry_at"])
         self.scheme.load_state_dict({k[len("scheme_"):]: np.array(v) for k, v in d.items()
                                      if k.startswith("scheme_")})
 
-
-# Cells per step past which an unset ``stage_positions`` takes the midpoints: at the start, the
-# lift on a crossing sphere is off by about 1 % per 0.01 cells per step (docs/forcing.md)
-MIDPOINT_CROSSING = 1e-3
-
-
-def crossing(velocity: np.ndarray, dt: float, h: float) -> float:
-    """The most cells any particle moves in a step of dt."""
-    return float(np.sqrt(np.max(np.sum(velocity**2, axis=1), initial=0.0))) * dt / h
-
-
-def stage_times(scheme, fluid) -> list[float] | None:
-    """The fractions of the step at which each RK stage's forcing places moving particles, the
-    middle of each stage (c_(k-1) + c_k) / 2, or None where they stay at the step's start
-    (``stage_positions``; unset: the scheme's default with explicit diffusion, else start)."""
-    kind = getattr(scheme.params, "stage_positions", None)
-    if kind is None:
-        kind = scheme.default_stage_positions if fluid.viscous == "explicit" else "start"
-    if kind != "midpoint":
-        return None
-    ends = np.cumsum([g + z for g, z in fluid.stages])
-    return [float(c) for c in 0.5 * (np.concatenate(([0.0], ends[:-1])) + ends)]

@@ -192,9 +192,19 @@ class DirectForcing(ForcingScheme):
         self.zone = contact_zone(state.position, state.radius, self.mk_start, self.mk_dir,
                                  self.mk_r, g.lengths, g.periodic,
                                  self.params.contact_zone * min(g.spacing))
-        # the interpolation's constant part at walls: sum W u + AFF is the velocity at a marker
-        self.AFF[...] = self._image_factor() * np.einsum("lcas,asc->lc", self.IMG,
-                                                         g.wall_velocity)
+        self._walls_at = None
+        self.refresh_walls()
+
+    def refresh_walls(self) -> None:
+        """The interpolation's constant part at walls: sum W u + AFF is the velocity at a
+        marker (taken again where the walls' speeds changed)."""
+        if getattr(self, "IMG", None) is None:  # no markers yet
+            return
+        wv = np.asarray(self.grid.wall_velocity, float)
+        if self._walls_at is not None and np.array_equal(self._walls_at, wv):
+            return
+        self._walls_at = wv.copy()
+        self.AFF[...] = self._image_factor() * np.einsum("lcas,asc->lc", self.IMG, wv)
 
     def _build_markers(self, state) -> None:
         h = min(self.grid.spacing)

@@ -104,6 +104,9 @@ class VolumeFraction(ForcingScheme):
                 abs(adt / units - self._unit) <= 1e-9 * self._unit:
             self._power = units
             return
+        if stage == 0 and self._unit is not None and adt / units == self._unit:
+            self._power = units  # the geometry and dt of the last step: its rates
+            return
         # the step's first stage, or stages outside that split: this stage's own rate
         self._unit = adt / units if stage == 0 else None
         self._power = units if stage == 0 else 1
