@@ -4,7 +4,15 @@
 loads neither numba nor the solver (docs/python.md).
 """
 
+import os as _os
+
 __version__ = "0.1.0"
+
+# numba's OpenMP workers spin after each parallel kernel, by libgomp's default for about 3e5
+# turns, on the core that scipy.fft's second worker wants next: the FFTs gained almost nothing
+# from a second thread. A short spin frees it (docs/solver.md, "Two threads"). libgomp reads
+# this when it loads, at the first parallel kernel; a value already set is kept.
+_os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 _LAZY = {
     "load_scene": ("ibmflow.config.loader", "load_scene"),
