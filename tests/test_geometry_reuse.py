@@ -14,21 +14,12 @@ import pytest
 
 from ibmflow.config.loader import load_scene
 from ibmflow.simulation import Simulation
+from test_stage_positions import BOX as SWEPT
 
-BOX = """
-name: slow_sphere
-domain: {lengths: [4.0, 4.0, 4.0], cells: [20, 20, 20]}
-fluid: {density: 1.0, viscosity: 0.1}
-driving: {kind: bulk_velocity, axis: x, value: 0.0}
-particles:
-  groups:
-    - kind: list
-      items:
-        - {position: [2.0, 2.0, 2.0], radius: 0.5, density: 2.0, velocity: [1.0e-4, 0, 0],
-           constraint: prescribed}
-forcing: {kind: volume_fraction}
-time: {steps: 40, dt: 0.0752, viscous: explicit}
-"""
+# the swept sphere of test_stage_positions, carried slowly and not turning
+BOX = SWEPT.replace("velocity: [1.0, 0, 0]", "velocity: [1.0e-4, 0, 0]").replace(
+    "angular_velocity: [0, 0, 1.0], ", "")
+SETS = ["forcing.kind=volume_fraction", "time.end=null", "time.steps=40"]
 
 
 def _counted(sim) -> list:
@@ -45,7 +36,7 @@ def test_the_geometry_is_built_again_once_a_particle_moved_past_the_tolerance(tm
     first step and then each time it has moved more than the tolerance since the last build."""
     path = tmp_path / "slow.yaml"
     path.write_text(BOX)
-    sim = Simulation(load_scene(path, [f"forcing.geometry_tolerance={tolerance}"]), 1)
+    sim = Simulation(load_scene(path, SETS + [f"forcing.geometry_tolerance={tolerance}"]), 1)
     calls = _counted(sim)
     sim.run()
     per_step = 1e-4 * 0.0752 / 0.2
