@@ -15,9 +15,13 @@ step are measured in the same process, interleaved, so their ratios come from on
 
     python benchmarks/forcing.py [--steps 5] [--threads 2] [--skip-small] [--skip-large]
                                  [--schemes volume_fraction,ghost_cell,direct_forcing:start]
+                                 [--geometry-tolerance 1e-3]
 
 A scheme written kind:start or kind:midpoint sets its ``forcing.stage_positions`` (where moving
 particles sit in each RK stage; midpoints build the geometry in every stage).
+``--geometry-tolerance`` keeps the 400 spheres' geometry between steps
+(``forcing.geometry_tolerance``); the line after each scheme then gives what a step that builds
+it adds, and its share per step at the rebuild interval, which the timed steps may not reach.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from ibmflow.config.loader import validate_scene
 from ibmflow.simulation import Simulation
 
 SCHEMES = ("volume_fraction", "direct_forcing", "ghost_cell")
+DRIVE = 1e-3  # m/s, the flow's bulk velocity
 
 
 def scene(cells: int, length: float, particles: dict | None, kind: str | None) -> dict:
@@ -41,7 +46,7 @@ def scene(cells: int, length: float, particles: dict | None, kind: str | None) -
         "name": "forcing_bench",
         "domain": {"lengths": [length] * 3, "cells": cells},
         "fluid": {"density": "998 kg/m^3", "viscosity": "1.0 mPa s"},
-        "driving": {"kind": "bulk_velocity", "axis": "x", "value": "1 mm/s"},
+        "driving": {"kind": "bulk_velocity", "axis": "x", "value": DRIVE},
         "time": {"steps": 1000, "dt": "2 ns"},
         "output": {"guard": {"keep_last_good": False, "divergence": None}},
     }
@@ -118,14 +123,16 @@ def per_particle(cpd: int, steps: int, threads: int, schemes=SCHEMES) -> None:
               f"per step (timed inside the coupling; step difference {(med[k] - bare) / 8 * 1e3:.2f})")
 
 
-def many(steps: int, threads: int, schemes=SCHEMES) -> None:
+def many(steps: int, threads: int, schemes=SCHEMES, keep: float = 0.0) -> None:
     cpd, cells = 10, 120
     radius = 0.5e-6  # 1 um spheres (the seed's a is the diameter)
     length = cells * 2 * radius / cpd
     grp = {"kind": "random", "count": 400, "radius": radius, "density": 1.05 * 998, "seed": 1}
     sims = {"bare": build(scene(cells, length, None, None), threads)}
     for k in schemes:
-        sims[k] = build(scene(cells, length, grp, k), threads)
+        d = scene(cells, length, grp, k)
+        d["forcing"]["geometry_tolerance"] = keep
+        sims[k] = build(d, threads)
     phi = 400 * 4 / 3 * np.pi * radius**3 / length**3
     med = time_steps(sims, steps)
     bare = med["bare"]
@@ -148,7 +155,9 @@ def kept(sim, cells_per_m: float) -> str:
     per step amortised: the timed steps above may hold none."""
     cp = sim.forcing
     tol = cp.built.tolerance
-    cross = float(np.max(np.linalg.norm(cp.state.velocity, axis=1))) * sim.dt * cells_per_m
+    # the spheres start at rest and follow the flow at 1 mm/s within about 30 steps
+    speed = max(float(np.max(np.linalg.norm(cp.state.velocity, axis=1))), DRIVE)
+    cross = speed * sim.dt * cells_per_m
     forced, normal = [], []
     for _ in range(3):
         for out, stale in ((forced, True), (normal, False)):
@@ -158,7 +167,10 @@ def kept(sim, cells_per_m: float) -> str:
             sim.step()
             out.append(time.perf_counter() - t0)
     b = statistics.median(forced) - statistics.median(normal)
-    every = max(1, int(tol / cross)) if cross > 0 and tol > 0 else 1
+    if cp._dt:
+        return "geometry: midpoints, built in every stage"
+    # the first step past the tolerance builds (tests/test_geometry_reuse.py)
+    every = int(tol // cross) + 1 if cross > 0 and tol > 0 else 1
     return (f"geometry: a build adds {b * 1e3:.0f} ms to its step; the spheres cross "
             f"{cross:.1e} cells per step, so at geometry_tolerance {tol:g} it is built every "
             f"{every} steps, {b / every * 1e3:.1f} ms per step amortised")
@@ -171,6 +183,8 @@ def main() -> None:
     ap.add_argument("--skip-small", action="store_true")
     ap.add_argument("--skip-large", action="store_true")
     ap.add_argument("--schemes", default=",".join(SCHEMES))
+    ap.add_argument("--geometry-tolerance", type=float, default=0.0,
+                    help="forcing.geometry_tolerance of the 400-sphere case (default 0: every step)")
     a = ap.parse_args()
     schemes = tuple(a.schemes.split(","))
     if not {k.partition(":")[0] for k in schemes} <= set(SCHEMES) or \
@@ -183,7 +197,7 @@ def main() -> None:
         for cpd in (10, 16):
             per_particle(cpd, a.steps, a.threads, schemes)
     if not a.skip_large:
-        many(a.steps, a.threads, schemes)
+        many(a.steps, a.threads, schemes, a.geometry_tolerance)
 
 
 if __name__ == "__main__":

@@ -80,3 +80,16 @@ def test_a_kept_geometry_changes_a_sheared_suspension_far_less_than_its_spread(k
     d1, d2 = (float(np.abs(v - v0).max()) for v in (v1, v2))
     assert d1 < 1e-3 * 7.5e-3, d1
     assert d2 > d1 > 0.0, (d1, d2)
+
+
+def test_a_wrap_across_a_periodic_side_builds_the_geometry_again(tmp_path):
+    """Started 2e-5 short of the periodic side x = 4, the slow sphere wraps in its third step:
+    the boxes' origins are not wrapped, so the geometry is built again there (without, every
+    moment arm would be off by the box length), and kept before and after."""
+    path = tmp_path / "slow.yaml"
+    path.write_text(BOX.replace("position: [2.0, 2.0, 2.0]", "position: [3.99998, 2.0, 2.0]"))
+    sim = Simulation(load_scene(path, SETS + ["forcing.geometry_tolerance=0.002"]), 1)
+    calls = _counted(sim)
+    sim.run()
+    assert sim.particles.position[0, 0] < 1.0  # it wrapped
+    assert len(calls) == 2, len(calls)

@@ -92,21 +92,25 @@ def test_dry_dem_restart_is_bitwise(tmp_path):
     assert np.any(state["dem/wall_hist"] != 0)
 
 
-@pytest.mark.parametrize("kind, density, cells", [("volume_fraction", 1.02, "[8,8,24]"),
-                                                  ("ghost_cell", 1.001, "[16,16,48]")])
-def test_coupled_restart_is_bitwise(tmp_path, example, kind, density, cells):
+@pytest.mark.parametrize("kind, density, cells, keep", [
+    ("volume_fraction", 1.02, "[8,8,24]", 0.0), ("volume_fraction", 1.001, "[8,8,24]", 0.01),
+    ("ghost_cell", 1.001, "[16,16,48]", 0.0)])
+def test_coupled_restart_is_bitwise(tmp_path, example, kind, density, cells, keep):
     """A sphere sinking slowly in a closed box (2 and 4 cells per diameter): state, time series
     and particle series of a killed and restarted run match the uninterrupted run (with ghost
     cell the sphere is slow enough, and far enough from the walls, for the pressure correction
-    in all but the first step, which needs its last position across the restart)."""
+    in all but the first step, which needs its last position across the restart; with
+    ``keep`` the geometry kept over steps, tests/test_geometry_reuse.py, across the restart)."""
     scene = [example("settling_sphere.yaml"), "--set", f"domain.cells={cells}",
              "--set", f"forcing.kind={kind}", "--set", "time.end=null",
+             "--set", f"forcing.geometry_tolerance={keep}",
              "--set", f"particles.groups.0.items.0.density={density}", "--set", "reference=null",
              "--set", "averaging.start=0"]
     state = run_killed_and_restarted(tmp_path, scene, steps=150, every=10, kill_at=20,
                                      particles=True)
-    # the positions its geometry was built at: kept across the restart (tests/test_geometry_reuse)
     assert {"particles/position", "forcing/hydro_force", "forcing/geometry_at"} <= set(state)
+    if keep:  # the geometry was kept over the checkpoint: built where the particle was before
+        assert not np.array_equal(state["forcing/geometry_at"], state["forcing/geometry_step_start"])
 
 
 def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):

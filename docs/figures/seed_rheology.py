@@ -1,9 +1,12 @@
-"""The seed's dispersed suspensions (ch. 6, fig. 6-5): mu_r against the shear rate from a study
+"""The seed's suspensions (ch. 6, figs. 6-5 and 6-9): mu_r against the shear rate from a study
 table (``ibmflow study studies/seed_rheology.yaml``), beside Krieger–Dougherty at each
-suspension's phi and the band of +-2.5 % the seed's suspensions met.
+suspension's phi and the band of +-2.5 % the seed's suspensions met; with a second table
+(``studies/seed_rheology_aggregates.yaml``: shear_rate, particles.groups.0.inner_diameter,
+mu_r, mu_r_std, mu_r_kd_envelope), the dense and the hollow aggregate beside the seed's values
+(at 10 1/s Krieger–Dougherty for one solid sphere of 8.66 um, at 2500 1/s 20 % and 26 % below).
 
     python docs/figures/seed_rheology.py runs/seed_rheology/study.csv docs/seed_rheology.png \
-        "8 cells per diameter"
+        "8 cells per diameter" [runs/seed_rheology_aggregates/study.csv]
 """
 
 from __future__ import annotations
@@ -13,7 +16,27 @@ import sys
 from collections import defaultdict
 
 
-def main(table: str, out: str, title: str = "") -> None:
+SEED_THINNING = {"dense": 0.20, "hollow": 0.26}  # the seed's fall of mu_r from 10 to 2500 1/s
+
+
+def _aggregates(ax, table: str) -> None:
+    lines = defaultdict(list)
+    with open(table) as fh:
+        for r in csv.DictReader(fh):
+            if r["status"] == "ok":
+                kind = "hollow" if r["particles.groups.0.inner_diameter"] else "dense"
+                lines[kind].append((float(r["shear_rate"]), float(r["mu_r"]),
+                                    float(r["mu_r_std"]), float(r["mu_r_kd_envelope"])))
+    for (kind, pts), colour in zip(sorted(lines.items()), ("C2", "C3")):
+        pts.sort()
+        ax.errorbar([p[0] for p in pts], [p[1] for p in pts], yerr=[p[2] for p in pts],
+                    color=colour, marker="s", capsize=3, label=f"{kind} aggregate")
+        solid = pts[0][3]
+        ax.plot([10, 2500], [solid, solid * (1 - SEED_THINNING[kind])], color=colour, ls="",
+                marker="*", ms=11, mfc="none", label=f"the seed, {kind} aggregate")
+
+
+def main(table: str, out: str, title: str = "", aggregates: str = "") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -36,6 +59,8 @@ def main(table: str, out: str, title: str = "") -> None:
                    label=f"Krieger–Dougherty, φ = {phi:.3f} (± 2.5 %)")
         ax.errorbar(x, [p[1] for p in pts], yerr=[p[2] for p in pts], color=colour, marker="o",
                     capsize=3, label=f"{count} spheres")
+    if aggregates:
+        _aggregates(ax, aggregates)
     ax.set_xscale("log")
     ax.set_xlabel("shear rate γ̇ (1/s)")
     ax.set_ylabel("relative viscosity μ_r")
@@ -48,4 +73,4 @@ def main(table: str, out: str, title: str = "") -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:4])
+    main(*sys.argv[1:5])

@@ -45,11 +45,12 @@ class CouplingParams(Model):
                           "cells, start otherwise (docs/forcing.md, 'Answers converged in dt', "
                           "item 5)")
     geometry_tolerance: Annotated[float, Field(ge=0.0, le=0.01)] = Field(
-        1e-3, description="grid spacings a particle may move before the geometry (covered "
-                          "nodes, fractions, markers or ghost nodes) is built again; 0 builds "
-                          "it every step. A kept geometry lags its particle by at most this, "
-                          "as the step's start positions lag by up to a step's motion below "
-                          "1e-3 cells per step (docs/forcing.md, 'Cost')")
+        0.0, description="grid spacings a particle may move before the geometry (covered "
+                         "nodes, fractions, markers or ghost nodes) is built again; 0 (default) "
+                         "builds it every step. For suspensions measured by their stresses "
+                         "(1e-3: mu_r within 6e-5); not for the force on a slowly translating, "
+                         "turning particle, whose lateral force it moved by 8-35 % "
+                         "(docs/forcing.md, 'Geometry kept between steps')")
 
 
 class ForcingScheme:

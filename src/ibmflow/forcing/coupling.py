@@ -128,6 +128,8 @@ class ParticleCoupling:
                     now, st.position[...] = st.position.copy(), restart
                     self._geometry()
                     st.position[...] = now
+                    self.built.seen = self.built.builds  # kept, as in the run
+        self.built.begin(st, self.rho_f)
         self.scheme.refresh_walls()
         self._stage_force[:] = 0.0
         self._stage_torque[:] = 0.0
@@ -264,7 +266,8 @@ class ParticleCoupling:
         if self.implicit_motion:
             self._stage_time += adt
             self.scheme.stage_motion = self._stage_motion()
-        f, t = self.scheme.apply(fields, self.state, adt, self._groups)
+        with self.built.at_centres(self.state):  # where the geometry was built
+            f, t = self.scheme.apply(fields, self.state, adt, self._groups)
         self.grid.fill_velocity(fields)
         self._stage_force += adt * f
         self._stage_torque += adt * t
@@ -276,8 +279,8 @@ class ParticleCoupling:
         lin, ang = np.zeros((n, 3)), np.zeros((n, 3))
         views, shape = solid.flat(self.fluid.velocity)
         sr = self.solid
-        solid.inside_momentum(*views, shape, st.position, self.origin, np.array(g.spacing), sr.rstart,
-                              sr.runs, sr.frac, lin, ang)
+        solid.inside_momentum(*views, shape, self.built.centres(st), self.origin,
+                              np.array(g.spacing), sr.rstart, sr.runs, sr.frac, lin, ang)
         return self.rho_f * lin, self.rho_f * ang
 
     def impulses(self, dt: float) -> None:
@@ -291,7 +294,8 @@ class ParticleCoupling:
         add -rho_f V omega x u_p every step (with it the seed's ch. 5 lift had the wrong sign).
         """
         lin, ang = self.inside_momentum()
-        self.inside_change = (lin - self._inside_prev[0], ang - self._inside_prev[1])
+        self.inside_change = (self.built.correct(lin - self._inside_prev[0]),
+                              ang - self._inside_prev[1])
         self._inside_prev = (lin, ang)
         self.hydro_force = (self.inside_change[0] - self._stage_force) / dt
         self.hydro_torque = (self.inside_change[1] - self._stage_torque) / dt
@@ -372,8 +376,7 @@ class ParticleCoupling:
              "inside_change_ang": self.inside_change[1].copy()}
         if self._inside_prev is not None:
             d["inside_lin"], d["inside_ang"] = (a.copy() for a in self._inside_prev)
-        if self.built.position is not None:
-            d["geometry_at"] = self.built.position.copy()
+        d.update(self.built.state_dict())
         d.update({f"scheme_{k}": v.copy() for k, v in self.scheme.state_dict().items()})
         return d
 
@@ -389,8 +392,7 @@ class ParticleCoupling:
             self.inside_change = (np.array(d["inside_change_lin"]), np.array(d["inside_change_ang"]))
         self._inside_prev = ((np.array(d["inside_lin"]), np.array(d["inside_ang"]))
                              if "inside_lin" in d else None)
-        if "geometry_at" in d and np.shape(d["geometry_at"]) == self.state.position.shape:
-            self._restore_at = np.array(d["geometry_at"])
+        self._restore_at = self.built.load_state_dict(d, len(self.state))
         self.scheme.load_state_dict({k[len("scheme_"):]: np.array(v) for k, v in d.items()
                                      if k.startswith("scheme_")})
 
