@@ -155,6 +155,8 @@ def kept(sim, cells_per_m: float) -> str:
     per step amortised: the timed steps above may hold none."""
     cp = sim.forcing
     tol = cp.built.tolerance
+    if tol == 0.0:
+        return "geometry: built every step (geometry_tolerance 0)"
     # the spheres start at rest and follow the flow at 1 mm/s within about 30 steps
     speed = max(float(np.max(np.linalg.norm(cp.state.velocity, axis=1))), DRIVE)
     cross = speed * sim.dt * cells_per_m
