@@ -12,6 +12,7 @@ multiple of the bare step and of the bare step's bandwidth floor (``benchmarks/m
 bytes per cell and step).
 
     python benchmarks/coupled.py [--steps 5] [--threads 2] [--forcing volume_fraction]
+                                 [--geometry-tolerance 1e-3]
 """
 
 from __future__ import annotations
@@ -34,12 +35,12 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "seed_rheology.yaml
 FLOOR_BYTES = 600  # per cell and step, explicit (benchmarks/fluid_step.py)
 
 
-def scenes(forcing: str) -> dict:
+def scenes(forcing: str, keep: float = 0.0) -> dict:
     base = yaml.safe_load(EXAMPLE.read_text())
     for key in ("stages", "reference", "averaging"):
         base.pop(key, None)
     base["time"] = {"steps": 10**6, "dt": "auto", "viscous": "explicit"}
-    base["forcing"] = {"kind": forcing}
+    base["forcing"] = {"kind": forcing, "geometry_tolerance": keep}
     base["output"] = {"progress": {"every": 0},
                       "guard": {"keep_last_good": False, "divergence": None}}
     full = copy.deepcopy(base)
@@ -58,11 +59,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--forcing", default="volume_fraction")
+    ap.add_argument("--geometry-tolerance", type=float, default=0.0,
+                    help="forcing.geometry_tolerance (default 0: the geometry every step)")
     args = ap.parse_args()
     line, bw = bandwidth_line([args.threads])
     print(f"numba {numba.__version__}, {args.threads} thread(s); {line}", flush=True)
     sims = {}
-    for name, data in scenes(args.forcing).items():
+    for name, data in scenes(args.forcing, args.geometry_tolerance).items():
         sim = Simulation(validate_scene(data), args.threads)
         for _ in range(2):  # compile or load the kernels
             sim.step()
@@ -76,7 +79,8 @@ def main() -> None:
     n = next(iter(sims.values())).grid.ncells
     bare = statistics.median(times["bare flow"]) / n * 1e9
     floor = floor_ns(FLOOR_BYTES, bw[args.threads])
-    print(f"\nthe seed's dispersed case, {n} cells, 400 spheres, {args.forcing}, "
+    print(f"\nthe seed's dispersed case, {n} cells, 400 spheres, {args.forcing} "
+          f"(geometry_tolerance {args.geometry_tolerance:g}), "
           f"dt {sims['bare flow'].dt:.3g} s ({sims['bare flow'].dt_limit}), {args.steps} steps:")
     print(f"{'':24s} {'ns/cell/step':>13} {'x bare':>7} {'x floor':>8} {'spread':>8}")
     for k, ts in times.items():
