@@ -93,3 +93,34 @@ def test_a_wrap_across_a_periodic_side_builds_the_geometry_again(tmp_path):
     sim.run()
     assert sim.particles.position[0, 0] < 1.0  # it wrapped
     assert len(calls) == 2, len(calls)
+
+
+def test_a_fixed_sphere_by_a_wall_takes_the_wall_speed_a_stage_sets():
+    """Direct forcing's kernel nodes beyond a wall read the wall's velocity (AFF); a fixed
+    sphere's geometry is built once, so AFF must follow the walls when a stage changes them:
+    at rest it is zero, in the shear stage it is the image factor times the new wall speed."""
+    scene = {
+        "name": "wall_sphere",
+        "domain": {"lengths": [1.0, 1.0, 1.0], "cells": [8, 8, 16],
+                   "boundaries": {"z": {"kind": "wall", "low": {"velocity": [-0.5, 0, 0]},
+                                        "high": {"velocity": [0.5, 0, 0]}}}},
+        "fluid": {"density": 1.0, "viscosity": 1.0},
+        "particles": {"groups": [{"kind": "list", "items": [
+            {"position": [0.5, 0.5, 0.17], "radius": 0.15, "density": 2.0,
+             "constraint": "fixed"}]}]},
+        "forcing": {"kind": "direct_forcing"},
+        "time": {"dt": "auto", "cfl": 0.9, "viscous": "explicit"},
+        "stages": [{"name": "rest", "duration": 0.01,
+                    "walls": {"z": {"low": {"velocity": [0, 0, 0]},
+                                    "high": {"velocity": [0, 0, 0]}}}},
+                   {"name": "shear", "duration": 0.01}]}
+    sim = Simulation(load_scene(scene), 1)
+    seen = []
+    sch = sim.model.coupling.scheme
+    sim.add_callback(lambda s: seen.append((s.stages.stage.name, float(np.abs(sch.AFF).max()))))
+    sim.run()
+    assert np.any(sch.IMG)  # the kernels reach beyond the wall
+    assert max(a for name, a in seen if name == "rest") == 0.0
+    want = sch._image_factor() * np.einsum("lcas,asc->lc", sch.IMG, sim.model.grid.wall_velocity)
+    assert np.abs(want).max() > 0.0
+    np.testing.assert_array_equal(sch.AFF, want)
