@@ -125,9 +125,8 @@ class ParticleCoupling:
                 if self.built.stale(st):
                     self._geometry()
                 elif restart is not None:  # kept there: built there again
-                    now, st.position[...] = st.position.copy(), restart
-                    self._geometry()
-                    st.position[...] = now
+                    with self.built.at_centres(st):
+                        self._geometry()
                     self.built.seen = self.built.builds  # kept, as in the run
         self.built.begin(st, self.rho_f)
         self.scheme.refresh_walls()

@@ -76,6 +76,9 @@ class BuiltAt:
     @contextlib.contextmanager
     def at_centres(self, state):
         """The particles at their centres (below) inside the block, back after it."""
+        if self.centres(state) is state.position:
+            yield
+            return
         now = state.position.copy()
         state.position[...] = self.centres(state)
         try:
@@ -84,11 +87,14 @@ class BuiltAt:
             state.position[...] = now
 
     def centres(self, state) -> np.ndarray:
-        """Where the forcing takes each particle: where its geometry was built."""
-        return state.position if self.position is None else self.position
+        """Where the forcing takes each particle: where its geometry was built (with tolerance
+        0, where it is: the geometry is built there in every step or stage)."""
+        return state.position if self.position is None or not self.tolerance else self.position
 
     def begin(self, state, rho_f: float) -> None:
         """At the step's start: rho_f V omega x (the displacement over the last step)."""
+        if not self.tolerance:  # nothing is kept
+            return
         n = len(state.radius)
         if self.flux_sum.shape != (n, 3):
             self.flux_sum = np.zeros((n, 3))
@@ -101,6 +107,8 @@ class BuiltAt:
 
     def correct(self, change: np.ndarray) -> np.ndarray:
         """The step's inside-fluid momentum change with the kept steps' swept rate."""
+        if not self.tolerance:
+            return change
         if self.builds == self.seen:  # kept
             self.flux_sum += self.flux
             return change + self.flux

@@ -100,12 +100,8 @@ class VolumeFraction(ForcingScheme):
         """(1 - alpha)^(adt / tau) per node from one expm1 per node and step: the RK3 stages are
         8, 2 and 5 fifteenths of dt, so each stage raises the step's unit rate to its power."""
         units = RK3_STAGE_UNITS[stage]
-        if stage > 0 and self._unit is not None and \
-                abs(adt / units - self._unit) <= 1e-9 * self._unit:
-            self._power = units
-            return
-        if stage == 0 and self._unit is not None and adt / units == self._unit:
-            self._power = units  # the geometry and dt of the last step: its rates
+        if self._unit is not None and abs(adt / units - self._unit) <= 1e-9 * self._unit:
+            self._power = units  # this step's rates, or the last step's on a kept geometry
             return
         # the step's first stage, or stages outside that split: this stage's own rate
         self._unit = adt / units if stage == 0 else None
